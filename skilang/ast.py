@@ -1,0 +1,272 @@
+"""The syntax tree of one `.sk` file, exactly as written (units not yet converted).
+
+Every node carries a `Span` (1-based line and column of its first and last character) so that
+diagnostics can point at the offending text. The semantic checker turns these nodes into the
+resolved task model (`skilang.model`); nothing downstream reads the AST.
+"""
+
+from __future__ import annotations
+
+from typing import Literal as TypingLiteral
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class Span(BaseModel):
+    """A region of a source file: 1-based, end inclusive (the last character's column)."""
+
+    model_config = ConfigDict(frozen=True, defer_build=True)
+
+    line: int = 1
+    column: int = 1
+    end_line: int = 1
+    end_column: int = 1
+
+
+class Node(BaseModel):
+    model_config = ConfigDict(frozen=True, defer_build=True)
+
+    span: Span = Field(default_factory=Span)
+
+
+class Name(Node):
+    """An identifier with its own position (used for every reference)."""
+
+    text: str
+
+
+class Number(Node):
+    """A number as written, with its unit text (`None`: no unit written)."""
+
+    value: float
+    text: str
+    unit: str | None = None
+    unit_span: Span | None = None
+
+
+class Vector(Node):
+    """`(a, b, c) unit`: elements may carry their own units; a trailing unit applies to the rest."""
+
+    items: list[Number]
+    unit: str | None = None
+    unit_span: Span | None = None
+
+
+class PoseValue(Node):
+    """`(x, y, z) m rpy (r, p, y) deg`: a position and roll-pitch-yaw angles."""
+
+    position: Vector
+    rpy: Vector
+
+
+class StringValue(Node):
+    text: str
+
+
+class NameValue(Node):
+    """A bare identifier used as a value: an object reference or an enumeration member."""
+
+    name: Name
+
+
+Value = Number | Vector | PoseValue | StringValue | NameValue
+
+
+class UseStmt(Node):
+    """`use stdlib.manipulation` (module path) or `use "relative/file.sk"` (file path)."""
+
+    module: str
+    is_file: bool
+
+
+class PropertyKind(Node):
+    """`length`, `length[3]`, `angle[]`, `pose`, `string`, or a type name (a reference).
+
+    `size`: None for a scalar, the length for `[n]`, -1 for `[]` (any length), -2 when the
+    written size is not a non-negative integer."""
+
+    name: Name
+    size: int | None = None
+    is_vector: bool = False
+
+
+class PropertyDecl(Node):
+    name: Name
+    kind: PropertyKind
+    default: Value | None = None
+
+
+class TypeDecl(Node):
+    name: Name
+    parent: Name | None = None
+    properties: list[PropertyDecl] = []
+
+
+class TypedParam(Node):
+    name: Name
+    type: Name
+
+
+class PredicateDecl(Node):
+    name: Name
+    params: list[TypedParam] = []
+
+
+class Atom(Node):
+    predicate: Name
+    args: list[Name] = []
+
+
+class LiteralNode(Node):
+    atom: Atom
+    negated: bool = False
+
+
+class Distribution(Node):
+    kind: TypingLiteral["normal", "uniform"]
+    a: Number
+    b: Number
+    unit: str | None = None
+    unit_span: Span | None = None
+
+
+class CategoricalPrior(Node):
+    weights: list[tuple[Name, Number]]
+
+
+class ParamRange(Node):
+    low: Number
+    high: Number
+    unit: str | None = None
+    unit_span: Span | None = None
+
+
+class ParamDecl(Node):
+    """`param` (fixed unless a task frees it) or `learn` (learnable wherever planned)."""
+
+    learnable: bool
+    name: Name
+    kind: TypingLiteral["real", "int", "choice"]
+    range: ParamRange | None = None
+    choices: list[Name] = []
+    default: Value | None = None
+    prior: Distribution | CategoricalPrior | None = None
+
+
+class SkillDecl(Node):
+    name: Name
+    params: list[TypedParam] = []
+    pre: list[LiteralNode] = []
+    post: list[LiteralNode] = []
+    parameters: list[ParamDecl] = []
+
+
+class PropAssign(Node):
+    name: Name
+    value: Value
+
+
+class ObjectDecl(Node):
+    name: Name
+    type: Name
+    properties: list[PropAssign] = []
+
+
+class WorldBlock(Node):
+    objects: list[ObjectDecl] = []
+    facts: list[Atom] = []
+
+
+class GoalDecl(Node):
+    literals: list[LiteralNode]
+
+
+class Clip(Node):
+    """`clip 8 mm` (symmetric about the nominal value) or `clip [lo, hi] unit` (absolute)."""
+
+    symmetric: Number | None = None
+    low: Number | None = None
+    high: Number | None = None
+    unit: str | None = None
+    unit_span: Span | None = None
+
+
+class Path(Node):
+    parts: list[Name]
+
+
+class Perturbation(Node):
+    path: Path
+    additive: bool
+    distribution: Distribution
+    clip: Clip | None = None
+
+
+class StartChoice(Node):
+    path: Path
+    known: list[Name]
+    unknown: list[Name] = []
+
+
+class RandomizeBlock(Node):
+    perturbations: list[Perturbation] = []
+    starts: list[StartChoice] = []
+
+
+class KeyValue(Node):
+    key: Name
+    value: Value
+
+
+class Setting(Node):
+    key: Name
+    value: Value
+
+
+class OptimizerDecl(Node):
+    name: Name
+    options: list[KeyValue] = []
+
+
+class RewardTermDecl(Node):
+    name: Name
+    weight: Number | None = None
+    args: list[KeyValue] = []
+
+
+class ObjectiveDecl(Node):
+    name: Name
+    direction: TypingLiteral["maximize", "minimize"]
+    terms: list[RewardTermDecl] = []
+
+
+class FixParam(Node):
+    target: Path
+    value: Value
+
+
+class FreeParam(Node):
+    target: Path
+    range: ParamRange | None = None
+
+
+class LearnBlock(Node):
+    settings: list[Setting] = []
+    optimizers: list[OptimizerDecl] = []
+    objectives: list[ObjectiveDecl] = []
+    fixes: list[FixParam] = []
+    frees: list[FreeParam] = []
+
+
+class Module(Node):
+    """One parsed file."""
+
+    path: str
+    uses: list[UseStmt] = []
+    types: list[TypeDecl] = []
+    predicates: list[PredicateDecl] = []
+    skills: list[SkillDecl] = []
+    worlds: list[WorldBlock] = []
+    goals: list[GoalDecl] = []
+    randomize: list[RandomizeBlock] = []
+    learn: list[LearnBlock] = []

@@ -1,0 +1,338 @@
+"""Checks the learn block (settings, optimiser, objectives, fix/free) and applies fix/free to
+the skills' parameters."""
+
+from __future__ import annotations
+
+from skilang import ast
+from skilang.check.declarations import range_dimension
+from skilang.check.quantities import Ctx, to_si
+from skilang.check.scope import Scope
+from skilang.model import LearnSpec, Objective, OptimizerSpec, RewardTerm, SkillDef, SkillParameter
+from skilang.schema import LEARN_SETTINGS, OPTIMIZERS, REWARD_TERMS, ArgSpec
+from skilang.units import DIMENSIONLESS, NAMED_DIMS, Dim, parse_unit
+
+
+def si_dim(unit: str) -> Dim:
+    return DIMENSIONLESS if unit == "1" else parse_unit(unit).dim
+
+
+def arg_value(
+    scope: Scope, ctx: Ctx, spec: ArgSpec, value: ast.Value, what: str, code: str
+) -> float | str | None:
+    """Converts one schema-typed argument (reward arguments, optimiser options, settings)."""
+    if spec.kind in ("enum", "object"):
+        if not isinstance(value, ast.NameValue):
+            scope.bag.error(code, f"{what} takes a name", ctx.file, value.span)
+            return None
+        name = value.name.text
+        if spec.kind == "enum" and name not in spec.choices:
+            scope.bag.error(
+                code,
+                f"{what} is one of {', '.join(spec.choices)}; got '{name}'",
+                ctx.file,
+                value.span,
+            )
+            return None
+        if spec.kind == "object" and name not in scope.objects:
+            scope.bag.error("E204", f"unknown object '{name}' in {what}", ctx.file, value.span)
+            return None
+        return name
+    if not isinstance(value, ast.Number):
+        scope.bag.error(code, f"{what} takes a number", ctx.file, value.span)
+        return None
+    if spec.kind == "int":
+        if value.unit is not None or not value.value.is_integer():
+            scope.bag.error(
+                code, f"{what} takes a whole number without a unit", ctx.file, value.span
+            )
+            return None
+        v: float | None = value.value
+    else:
+        v = to_si(ctx, value, NAMED_DIMS[spec.kind], what, bare_ok=True)
+    if v is None:
+        return None
+    if spec.minimum is not None and v < spec.minimum:
+        scope.bag.error(code, f"{what} must be at least {spec.minimum:g}", ctx.file, value.span)
+        return None
+    return int(v) if spec.kind == "int" else v
+
+
+def _kv_args(
+    scope: Scope,
+    ctx: Ctx,
+    schema: dict[str, ArgSpec],
+    kvs: list[ast.KeyValue],
+    owner: str,
+    code: str,
+) -> dict[str, float | str]:
+    out: dict[str, float | str] = {}
+    for kv in kvs:
+        key = kv.key.text
+        spec = schema.get(key)
+        if spec is None:
+            known = ", ".join(schema) or "none"
+            scope.bag.error(
+                code,
+                f"{owner} has no argument '{key}'",
+                ctx.file,
+                kv.key.span,
+                f"arguments: {known}",
+            )
+            continue
+        if key in out:
+            scope.bag.error(
+                "E201", f"argument '{key}' of {owner} is given twice", ctx.file, kv.key.span
+            )
+            continue
+        v = arg_value(scope, ctx, spec, kv.value, f"argument '{key}' of {owner}", code)
+        if v is not None:
+            out[key] = v
+    return dict(sorted(out.items()))
+
+
+def check_learn(
+    scope: Scope, blocks: list[tuple[ast.LearnBlock, str]], skills: list[SkillDef]
+) -> tuple[LearnSpec | None, list[SkillDef]]:
+    if not blocks:
+        return None, skills
+    settings: dict[str, float | str] = {}
+    optimizer = OptimizerSpec(name="default")
+    optimizer_seen = False
+    objectives: list[Objective] = []
+    for block, file in blocks:
+        ctx = scope.ctx(file)
+        for s in block.settings:
+            spec = LEARN_SETTINGS.get(s.key.text)
+            if spec is None:
+                scope.bag.error(
+                    "E705",
+                    f"unknown learn setting '{s.key.text}'",
+                    file,
+                    s.key.span,
+                    f"settings: {', '.join(LEARN_SETTINGS)}, optimizer, objective, fix, free",
+                )
+                continue
+            if s.key.text in settings:
+                scope.bag.error(
+                    "E201", f"learn setting '{s.key.text}' is given twice", file, s.key.span
+                )
+                continue
+            v = arg_value(scope, ctx, spec, s.value, f"learn setting '{s.key.text}'", "E705")
+            if v is not None:
+                settings[s.key.text] = v
+        for o in block.optimizers:
+            if optimizer_seen:
+                scope.bag.error("E201", "the optimiser is declared twice", file, o.span)
+                continue
+            optimizer_seen = True
+            schema = OPTIMIZERS.get(o.name.text)
+            if schema is None:
+                scope.bag.error(
+                    "E703",
+                    f"unknown optimiser '{o.name.text}'",
+                    file,
+                    o.name.span,
+                    f"optimisers: {', '.join(OPTIMIZERS)}",
+                )
+                continue
+            options = _kv_args(
+                scope, ctx, schema.args, o.options, f"optimiser '{o.name.text}'", "E704"
+            )
+            optimizer = OptimizerSpec(name=o.name.text, options=options)
+        for obj in block.objectives:
+            if any(x.name == obj.name.text for x in objectives):
+                scope.bag.error(
+                    "E201", f"objective '{obj.name.text}' is declared twice", file, obj.name.span
+                )
+                continue
+            objective = _objective(scope, ctx, obj)
+            if objective is not None:
+                objectives.append(objective)
+    if not objectives:
+        block, file = blocks[0]
+        scope.bag.warning(
+            "W104", "the learn block declares no objective: nothing to optimise", file, block.span
+        )
+    skills = _apply_fix_free(scope, blocks, skills)
+    spec = LearnSpec(
+        evaluations=int(settings.get("evaluations", 100)),
+        worlds=int(settings.get("worlds", 1)),
+        episode_s=float(settings.get("episode", 10.0)),
+        seed=int(settings.get("seed", 0)),
+        optimizer=optimizer,
+        objectives=objectives,
+    )
+    return spec, skills
+
+
+def _objective(scope: Scope, ctx: Ctx, obj: ast.ObjectiveDecl) -> Objective | None:
+    if not obj.terms:
+        scope.bag.error(
+            "E707", f"objective '{obj.name.text}' has no reward terms", ctx.file, obj.span
+        )
+        return None
+    terms: list[RewardTerm] = []
+    for t in obj.terms:
+        schema = REWARD_TERMS.get(t.name.text)
+        if schema is None:
+            scope.bag.error(
+                "E701",
+                f"unknown reward term '{t.name.text}'",
+                ctx.file,
+                t.name.span,
+                f"reward terms: {', '.join(REWARD_TERMS)}",
+            )
+            continue
+        weight = 1.0
+        if t.weight is not None:
+            w = to_si(ctx, t.weight, DIMENSIONLESS, f"the weight of '{t.name.text}'")
+            if w is None:
+                continue
+            weight = w
+        args = _kv_args(scope, ctx, schema.args, t.args, f"reward term '{t.name.text}'", "E702")
+        missing = [k for k, a in schema.args.items() if a.required and k not in args]
+        if missing and len(args) == len(t.args):
+            scope.bag.error(
+                "E702", f"reward term '{t.name.text}' needs {', '.join(missing)}", ctx.file, t.span
+            )
+            continue
+        full = {k: a.default for k, a in schema.args.items() if a.default is not None}
+        full.update(args)
+        terms.append(RewardTerm(name=t.name.text, weight=weight, args=dict(sorted(full.items()))))
+    return Objective(name=obj.name.text, direction=obj.direction, terms=terms)
+
+
+def _apply_fix_free(
+    scope: Scope, blocks: list[tuple[ast.LearnBlock, str]], skills: list[SkillDef]
+) -> list[SkillDef]:
+    by_name = {s.name: s for s in skills}
+    updates: dict[tuple[str, str], SkillParameter] = {}
+    touched: dict[tuple[str, str], str] = {}
+    for block, file in blocks:
+        ctx = scope.ctx(file)
+        for kind, items in (("fix", block.fixes), ("free", block.frees)):
+            for item in items:
+                found = _target(scope, ctx, item.target, by_name)
+                if found is None:
+                    continue
+                skill, param = found
+                key = (skill.name, param.name)
+                if key in touched:
+                    scope.bag.error(
+                        "E706",
+                        f"'{skill.name}.{param.name}' is already {touched[key]}ed",
+                        file,
+                        item.target.span,
+                    )
+                    continue
+                touched[key] = kind
+                base = updates.get(key, param)
+                if isinstance(item, ast.FixParam):
+                    new = _fix(scope, ctx, skill.name, base, item)
+                else:
+                    new = _free(scope, ctx, skill.name, base, item)
+                if new is not None:
+                    updates[key] = new
+    out: list[SkillDef] = []
+    for s in skills:
+        params = [updates.get((s.name, p.name), p) for p in s.parameters]
+        out.append(s.model_copy(update={"parameters": params}))
+    return out
+
+
+def _target(
+    scope: Scope, ctx: Ctx, path: ast.Path, skills: dict[str, SkillDef]
+) -> tuple[SkillDef, SkillParameter] | None:
+    if len(path.parts) != 2:
+        scope.bag.error("E206", "a parameter is named `skill.parameter`", ctx.file, path.span)
+        return None
+    sname, pname = path.parts
+    skill = skills.get(sname.text)
+    if skill is None:
+        scope.bag.error("E205", f"unknown skill '{sname.text}'", ctx.file, sname.span)
+        return None
+    param = skill.parameter(pname.text)
+    if param is None:
+        known = ", ".join(p.name for p in skill.parameters) or "none"
+        scope.bag.error(
+            "E206",
+            f"skill '{skill.name}' has no parameter '{pname.text}'",
+            ctx.file,
+            pname.span,
+            f"parameters: {known}",
+        )
+        return None
+    return skill, param
+
+
+def _fix(
+    scope: Scope, ctx: Ctx, skill: str, p: SkillParameter, item: ast.FixParam
+) -> SkillParameter | None:
+    what = f"'{skill}.{p.name}'"
+    value: float | str
+    if p.type == "choice":
+        if not isinstance(item.value, ast.NameValue) or item.value.name.text not in p.choices:
+            scope.bag.error(
+                "E504", f"{what} is one of {{{', '.join(p.choices)}}}", ctx.file, item.value.span
+            )
+            return None
+        value = item.value.name.text
+    else:
+        if not isinstance(item.value, ast.Number):
+            scope.bag.error("E507", f"{what} takes a number", ctx.file, item.value.span)
+            return None
+        v = to_si(ctx, item.value, si_dim(p.unit), what)
+        if v is None:
+            return None
+        if p.type == "int" and not item.value.value.is_integer():
+            scope.bag.error("E506", f"{what} is an integer", ctx.file, item.value.span)
+            return None
+        if p.low is not None and p.high is not None and not p.low <= v <= p.high:
+            scope.bag.error(
+                "E502",
+                f"{item.value.text} is outside the range of {what} "
+                f"[{p.low:g}, {p.high:g}] {p.unit}",
+                ctx.file,
+                item.value.span,
+            )
+            return None
+        value = v
+    return p.model_copy(update={"learnable": False, "default": value})
+
+
+def _free(
+    scope: Scope, ctx: Ctx, skill: str, p: SkillParameter, item: ast.FreeParam
+) -> SkillParameter | None:
+    what = f"'{skill}.{p.name}'"
+    low, high = p.low, p.high
+    if item.range is not None:
+        if p.type == "choice":
+            scope.bag.error(
+                "E706", f"{what} is a choice and has no range", ctx.file, item.range.span
+            )
+            return None
+        dim = si_dim(p.unit)
+        written, _ = range_dimension(ctx, item.range)
+        low = to_si(
+            ctx, item.range.low, dim, f"the range of {what}", item.range.unit, item.range.unit_span
+        )
+        high = to_si(
+            ctx, item.range.high, dim, f"the range of {what}", item.range.unit, item.range.unit_span
+        )
+        if low is None or high is None or (written != dim and written != DIMENSIONLESS):
+            return None
+        if not low < high:
+            scope.bag.error("E501", f"the range of {what} is empty", ctx.file, item.range.span)
+            return None
+    if p.type != "choice" and (low is None or high is None):
+        scope.bag.error(
+            "E505",
+            f"{what} has no range: `free {skill}.{p.name} in [low, high] unit`",
+            ctx.file,
+            item.target.span,
+        )
+        return None
+    default = p.default
+    if isinstance(default, float) and low is not None and high is not None:
+        default = min(max(default, low), high)
+    return p.model_copy(update={"learnable": True, "low": low, "high": high, "default": default})

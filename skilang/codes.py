@@ -1,0 +1,67 @@
+"""The catalogue of diagnostic codes. Each code has one meaning; docs/language.md lists them all
+and a test asserts that every code here is documented and exercised by a bad-input test."""
+
+from __future__ import annotations
+
+CODES: dict[str, str] = {
+    # syntax and files
+    "E001": "syntax error: unexpected token or character",
+    "E002": "unexpected end of file",
+    "E003": "file cannot be read or is not UTF-8 text",
+    # modules
+    "E101": "module or file named by `use` not found",
+    "E102": "a world, goal, randomize or learn block in an imported module",
+    # names
+    "E201": "duplicate declaration",
+    "E202": "unknown type",
+    "E203": "unknown predicate",
+    "E204": "unknown object",
+    "E205": "unknown skill",
+    "E206": "unknown skill parameter",
+    "E207": "unknown variable in a pre- or postcondition (not a parameter of the skill)",
+    "E208": "cyclic type inheritance",
+    # types and arity
+    "E301": "argument type is not a subtype of the declared type",
+    "E302": "wrong number of arguments",
+    "E303": "unknown property for the object's type",
+    "E304": "property value does not match the property's kind",
+    "E305": "unknown property kind",
+    "E306": "bad vector size",
+    # units
+    "E401": "unknown unit",
+    "E402": "unit has the wrong dimension",
+    "E403": "a value with a dimension was given without a unit where one is required",
+    # parameters, ranges and priors
+    "E501": "range low bound is not below its high bound",
+    "E502": "default value outside the parameter's range",
+    "E503": "prior outside the parameter's range or with a non-positive spread",
+    "E504": "choice value not among the declared choices",
+    "E505": "learnable parameter without a range",
+    "E506": "integer parameter with a non-integer value",
+    "E507": "bad value for a parameter",
+    # world, goal, randomisation
+    "E601": "no goal declared in the task",
+    "E602": "a start configuration is not a joint configuration",
+    "E603": "bad randomisation target",
+    "E604": "bad distribution or clip",
+    "E605": "duplicate randomisation of the same target",
+    "E606": "no world block in the task",
+    # learning
+    "E701": "unknown reward term",
+    "E702": "unknown or bad reward term argument",
+    "E703": "unknown optimiser",
+    "E704": "unknown or bad optimiser option",
+    "E705": "unknown or bad learn setting",
+    "E706": "fixed or freed parameter conflicts with its declaration",
+    "E707": "objective without reward terms",
+    # planning
+    "E801": "goal predicate unreachable: no skill adds it and the world facts do not hold it",
+    "E802": "goal unsolvable: the planner proved no plan exists from the world facts",
+    "E803": "planner failed or timed out",
+    "E804": "plan failed validation",
+    # warnings
+    "W101": "skill declared in the task but never planned or used",
+    "W102": "object declared but never used",
+    "W103": "skill has no registered implementation: the tree can be exported but not executed",
+    "W104": "learn setting or objective with no effect",
+}

@@ -1,0 +1,325 @@
+"""The resolved task model: the contract between the compiler and everything that runs.
+
+Everything here is checked and in SI units (m, kg, s, rad, N, Nm). Back ends (PDDL, behaviour
+tree, scenario) and the runtime only read it. Lists are kept in a deterministic order (declaration
+order for skills and parameters, sorted by name elsewhere) so that the same file always gives
+byte-identical outputs.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+from typing import TYPE_CHECKING, Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+if TYPE_CHECKING:
+    from skilang.world_graph import WorldGraph
+
+
+class Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, defer_build=True, extra="forbid")
+
+
+class SourceRef(Frozen):
+    """Where a declaration came from (for editor tooling and messages)."""
+
+    file: str
+    line: int
+    column: int
+
+
+# ---- property values ------------------------------------------------------------------
+
+
+class ScalarValue(Frozen):
+    kind: Literal["scalar"] = "scalar"
+    value: float
+    unit: str = Field(description="SI unit of `value`, e.g. 'm', 'N', '1'")
+
+
+class VectorValue(Frozen):
+    kind: Literal["vector"] = "vector"
+    values: list[float]
+    unit: str
+
+
+class PoseValue(Frozen):
+    """A position (m) and roll-pitch-yaw angles (rad, extrinsic x-y-z), in the world frame
+    unless the owning object says `relative_to`."""
+
+    kind: Literal["pose"] = "pose"
+    position: tuple[float, float, float]
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class StringValue(Frozen):
+    kind: Literal["string"] = "string"
+    value: str
+
+
+class RefValue(Frozen):
+    """A reference to another object of the world, by name."""
+
+    kind: Literal["ref"] = "ref"
+    object: str
+
+
+PropertyValue = Annotated[
+    ScalarValue | VectorValue | PoseValue | StringValue | RefValue, Field(discriminator="kind")
+]
+
+
+# ---- declarations ---------------------------------------------------------------------
+
+
+class PropertySpec(Frozen):
+    """A property a type declares. `kind` is a dimension name (`length`, `force`, ...),
+    `string`, `pose`, or `ref`; `size` is the vector length (None: scalar; -1: any length)."""
+
+    name: str
+    kind: str
+    dimension: str | None = None
+    size: int | None = None
+    ref_type: str | None = None
+    default: PropertyValue | None = None
+
+
+class TypeDef(Frozen):
+    name: str
+    parent: str | None = None
+    properties: list[PropertySpec] = []
+    source: SourceRef
+
+
+class TypedVar(Frozen):
+    name: str
+    type: str
+
+
+class PredicateDef(Frozen):
+    name: str
+    params: list[TypedVar] = []
+    fluent: bool = Field(description="True when some skill adds or deletes it")
+    source: SourceRef
+
+
+class Condition(Frozen):
+    predicate: str
+    args: list[str] = []
+    negated: bool = False
+
+    def text(self) -> str:
+        atom = f"{self.predicate}({', '.join(self.args)})"
+        return f"not {atom}" if self.negated else atom
+
+
+class NormalPrior(Frozen):
+    kind: Literal["normal"] = "normal"
+    mean: float
+    std: float
+
+
+class UniformPrior(Frozen):
+    kind: Literal["uniform"] = "uniform"
+    low: float
+    high: float
+
+
+class CategoricalPrior(Frozen):
+    kind: Literal["categorical"] = "categorical"
+    weights: dict[str, float]
+
+
+Prior = Annotated[NormalPrior | UniformPrior | CategoricalPrior, Field(discriminator="kind")]
+
+
+class SkillParameter(Frozen):
+    """A tunable or fixed parameter of a skill, in SI units.
+
+    `learnable` is the effective status for this task (the skill's `learn`/`param` declaration
+    with the task's `fix`/`free` applied); `default` is the value the planner's baseline uses.
+    """
+
+    name: str
+    type: Literal["real", "int", "choice"]
+    learnable: bool
+    low: float | None = None
+    high: float | None = None
+    unit: str = "1"
+    default: float | str | None = None
+    choices: list[str] = []
+    prior: Prior | None = None
+    declared_learnable: bool
+
+
+class SkillDef(Frozen):
+    name: str
+    params: list[TypedVar] = []
+    pre: list[Condition] = []
+    post: list[Condition] = []
+    parameters: list[SkillParameter] = []
+    source: SourceRef
+
+    @property
+    def is_action(self) -> bool:
+        """Only skills with both pre- and postconditions become planning actions."""
+        return bool(self.pre) and bool(self.post)
+
+    def parameter(self, name: str) -> SkillParameter | None:
+        return next((p for p in self.parameters if p.name == name), None)
+
+
+class WorldObject(Frozen):
+    name: str
+    type: str
+    properties: dict[str, PropertyValue] = {}
+    source: SourceRef
+
+
+class Atom(Frozen):
+    predicate: str
+    args: list[str] = []
+
+    def text(self) -> str:
+        return f"{self.predicate}({', '.join(self.args)})"
+
+
+# ---- randomisation ----------------------------------------------------------------------
+
+
+class Distribution(Frozen):
+    """`normal(a=mean, b=std)` or `uniform(a=low, b=high)`, SI units."""
+
+    kind: Literal["normal", "uniform"]
+    a: float
+    b: float
+
+
+class Perturbation(Frozen):
+    """Noise on one property (component) of one object. `mode='add'` adds the sample to the
+    nominal value; `mode='set'` replaces it. The result is clipped to [clip_low, clip_high]
+    (for `add`, relative to the nominal value)."""
+
+    target: str
+    object: str
+    property: str
+    component: int | None = None
+    mode: Literal["add", "set"]
+    distribution: Distribution
+    clip_low: float | None = None
+    clip_high: float | None = None
+    unit: str
+
+
+class StartChoice(Frozen):
+    """The object property (e.g. `arm.start`) drawn from named joint configurations: the known
+    ones are used for learning, the unknown ones only for evaluation."""
+
+    target: str
+    object: str
+    property: str
+    known: list[str]
+    unknown: list[str] = []
+
+
+class Randomization(Frozen):
+    perturbations: list[Perturbation] = []
+    starts: list[StartChoice] = []
+
+
+# ---- learning ---------------------------------------------------------------------------
+
+
+class RewardTerm(Frozen):
+    name: str
+    weight: float = 1.0
+    args: dict[str, float | str] = {}
+
+
+class Objective(Frozen):
+    name: str
+    direction: Literal["maximize", "minimize"]
+    terms: list[RewardTerm]
+
+
+class OptimizerSpec(Frozen):
+    name: str
+    options: dict[str, float | int | str] = {}
+
+
+class LearnSpec(Frozen):
+    evaluations: int = 100
+    worlds: int = 1
+    episode_s: float = 10.0
+    seed: int = 0
+    optimizer: OptimizerSpec = OptimizerSpec(name="default")
+    objectives: list[Objective] = []
+
+
+# ---- the task -----------------------------------------------------------------------------
+
+
+class TaskModel(Frozen):
+    name: str
+    file: str
+    modules: list[str] = Field(default=[], description="files loaded through `use`, in order")
+    types: list[TypeDef] = []
+    predicates: list[PredicateDef] = []
+    skills: list[SkillDef] = []
+    objects: list[WorldObject] = []
+    facts: list[Atom] = []
+    goal: list[Condition] = []
+    randomization: Randomization = Randomization()
+    learning: LearnSpec | None = None
+
+    # Lookups are derived, never serialised.
+    @cached_property
+    def _types(self) -> dict[str, TypeDef]:
+        return {t.name: t for t in self.types}
+
+    @cached_property
+    def _skills(self) -> dict[str, SkillDef]:
+        return {s.name: s for s in self.skills}
+
+    @cached_property
+    def _objects(self) -> dict[str, WorldObject]:
+        return {o.name: o for o in self.objects}
+
+    @cached_property
+    def _predicates(self) -> dict[str, PredicateDef]:
+        return {p.name: p for p in self.predicates}
+
+    def type(self, name: str) -> TypeDef | None:
+        return self._types.get(name)
+
+    def skill(self, name: str) -> SkillDef | None:
+        return self._skills.get(name)
+
+    def object(self, name: str) -> WorldObject | None:
+        return self._objects.get(name)
+
+    def predicate(self, name: str) -> PredicateDef | None:
+        return self._predicates.get(name)
+
+    def ancestors(self, type_name: str) -> list[str]:
+        """The type itself, then its parent, grandparent, ... (root last)."""
+        chain: list[str] = []
+        current: str | None = type_name
+        while current is not None and current not in chain:
+            chain.append(current)
+            t = self._types.get(current)
+            current = t.parent if t else None
+        return chain
+
+    def is_subtype(self, sub: str, sup: str) -> bool:
+        return sup in self.ancestors(sub)
+
+    def objects_of_type(self, type_name: str) -> list[WorldObject]:
+        return [o for o in self.objects if self.is_subtype(o.type, type_name)]
+
+    def world_graph(self) -> WorldGraph:
+        """The world model as a networkx graph (imported lazily: the compiler does not need it)."""
+        from skilang.world_graph import WorldGraph
+
+        return WorldGraph.from_task(self)
