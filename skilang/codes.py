@@ -20,6 +20,7 @@ CODES: dict[str, str] = {
     "E206": "unknown skill parameter",
     "E207": "unknown variable in a pre- or postcondition (not a parameter of the skill)",
     "E208": "cyclic type inheritance",
+    "E209": "reserved name",
     # types and arity
     "E301": "argument type is not a subtype of the declared type",
     "E302": "wrong number of arguments",
@@ -31,6 +32,7 @@ CODES: dict[str, str] = {
     "E401": "unknown unit",
     "E402": "unit has the wrong dimension",
     "E403": "a value with a dimension was given without a unit where one is required",
+    "E404": "number out of range (not a finite double)",
     # parameters, ranges and priors
     "E501": "range low bound is not below its high bound",
     "E502": "default value outside the parameter's range",
@@ -38,7 +40,7 @@ CODES: dict[str, str] = {
     "E504": "choice value not among the declared choices",
     "E505": "learnable parameter without a range",
     "E506": "integer parameter with a non-integer value",
-    "E507": "bad value for a parameter",
+    "E507": "bad or missing value for a parameter",
     # world, goal, randomisation
     "E601": "no goal declared in the task",
     "E602": "a start configuration is not a joint configuration",
@@ -58,7 +60,6 @@ CODES: dict[str, str] = {
     "E801": "goal predicate unreachable: no skill adds it and the world facts do not hold it",
     "E802": "goal unsolvable: the planner proved no plan exists from the world facts",
     "E803": "planner failed or timed out",
-    "E804": "plan failed validation",
     # warnings
     "W101": "skill declared in the task but never planned or used",
     "W102": "object declared but never used",

@@ -147,7 +147,7 @@ class SkillParameter(Frozen):
     low: float | None = None
     high: float | None = None
     unit: str = "1"
-    default: float | str | None = None
+    default: int | float | str | None = None
     choices: list[str] = []
     prior: Prior | None = None
     declared_learnable: bool

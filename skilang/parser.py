@@ -18,7 +18,7 @@ from lark.exceptions import (
 
 from skilang import ast
 from skilang.diagnostics import Diagnostic
-from skilang.transformer import ToAst
+from skilang.transformer import NumberOutOfRange, ToAst
 from skilang.units import ATOMS
 
 # Readable names for the grammar's terminals, used in "expected ..." messages.
@@ -76,11 +76,18 @@ def parse(text: str, path: str) -> tuple[ast.Module | None, list[Diagnostic]]:
     try:
         module = ToAst(path).transform(tree)
     except VisitError as exc:
-        # The transformer rejects nothing by design; a VisitError is a value the AST cannot
-        # hold (e.g. a number too large for a float), reported at the node.
-        meta = getattr(exc.obj, "meta", None)
-        span = ast.Span(line=getattr(meta, "line", 1), column=getattr(meta, "column", 1))
-        return None, [_diag("E001", f"invalid value: {exc.orig_exc}", path, span)]
+        # The only value the transformer rejects is a number that is not a finite double.
+        if isinstance(exc.orig_exc, NumberOutOfRange):
+            tok = exc.orig_exc.token
+            return None, [
+                _diag(
+                    "E404",
+                    f"{exc.orig_exc}: numbers must be finite doubles",
+                    path,
+                    _token_span(tok),
+                )
+            ]
+        raise
     return module, []
 
 
@@ -135,6 +142,18 @@ def _syntax_diagnostic(exc: UnexpectedInput, text: str, path: str) -> Diagnostic
                 path,
                 span,
             )
+        unit = _unit_like_word_before(text, tok.start_pos or 0)
+        if unit is not None:
+            word, start = unit
+            line = text.count("\n", 0, start) + 1
+            col = start - (text.rfind("\n", 0, start) + 1) + 1
+            return _diag(
+                "E401",
+                f"unknown unit '{word}' (known units: {', '.join(sorted(ATOMS))}, combined "
+                "with '*', '/' and '^')",
+                path,
+                ast.Span(line=line, column=col, end_line=line, end_column=col + len(word) - 1),
+            )
         expected = exc.accepts or exc.expected
         return _diag(
             "E001",
@@ -145,6 +164,15 @@ def _syntax_diagnostic(exc: UnexpectedInput, text: str, path: str) -> Diagnostic
     if isinstance(exc, UnexpectedCharacters):
         line, col = exc.line, exc.column
         char = text[exc.pos_in_stream] if exc.pos_in_stream < len(text) else "?"
+        rest = text[exc.pos_in_stream : exc.pos_in_stream + 2]
+        if rest == "/*" or char == '"':
+            what = "block comment (missing */)" if rest == "/*" else 'string (missing ")'
+            return _diag(
+                "E001",
+                f"unterminated {what}",
+                path,
+                ast.Span(line=line, column=col, end_line=line, end_column=col),
+            )
         if char.isalpha() and _follows_number(text, exc.pos_in_stream):
             word = re.match(r"[A-Za-z_]\w*", text[exc.pos_in_stream :])
             unit = word.group(0) if word else char
@@ -175,3 +203,14 @@ def _follows_number(text: str, pos: int) -> bool:
     while i >= 0 and text[i] in " \t":
         i -= 1
     return i >= 0 and text[i].isdigit()
+
+
+def _unit_like_word_before(text: str, pos: int) -> tuple[str, int] | None:
+    """`5 furlong }`: the parser takes `furlong` for the next property's name and fails on the
+    token after it. When the word before the failing token directly follows a number on the
+    same line, the word was meant as a unit: report it as one."""
+    m = re.search(r"([0-9.])[ \t]*([A-Za-z_]\w*)[ \t]*$", text[:pos].split("\n")[-1])
+    if m is None:
+        return None
+    line_start = text.rfind("\n", 0, pos) + 1
+    return m.group(2), line_start + m.start(2)

@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from lark import Token, Transformer, Tree, v_args
 from lark.tree import Meta
 
 from skilang import ast
+
+
+class NumberOutOfRange(ValueError):
+    """A literal that does not fit a finite double (e.g. `1e400`)."""
+
+    def __init__(self, token: Token) -> None:
+        super().__init__(f"number '{token}' is too large")
+        self.token = token
 
 
 def span_of(meta: Meta | Token) -> ast.Span:
@@ -248,8 +257,11 @@ class ToAst(Transformer[Token, Any]):
         tok, unit_tok = children
         unit, unit_span = _unit(unit_tok)
         assert tok is not None
+        value = float(tok)
+        if not math.isfinite(value):
+            raise NumberOutOfRange(tok)
         return ast.Number.model_construct(
-            value=float(tok), text=str(tok), unit=unit, unit_span=unit_span, span=span_of(meta)
+            value=value, text=str(tok), unit=unit, unit_span=unit_span, span=span_of(meta)
         )
 
     def vector(self, meta: Meta, children: list[Any]) -> ast.Vector:

@@ -20,6 +20,10 @@ from skilang.model import (
 from skilang.units import DIMENSIONLESS, Dim, si_unit
 
 
+#: Names a skill parameter cannot have: BehaviorTree.CPP reserves them as node attributes.
+RESERVED_PARAMETER_NAMES = frozenset({"name", "ID", "_description", "_autoremap"})
+
+
 def collect(scope: Scope, modules: list[ast.Module]) -> None:
     """Enters every declaration into the global namespaces (duplicates are E201)."""
     for module in modules:
@@ -212,7 +216,25 @@ def _skill_parameters(scope: Scope, decl: Decl[ast.SkillDecl]) -> list[SkillPara
     out: list[SkillParameter] = []
     seen: set[str] = set()
     ctx = scope.ctx(decl.file)
+    args = {a.name.text for a in decl.node.params}
     for p in decl.node.parameters:
+        if p.name.text in RESERVED_PARAMETER_NAMES:
+            scope.bag.error(
+                "E209",
+                f"'{p.name.text}' is reserved (behaviour-tree node "
+                "attributes use it); rename the parameter",
+                decl.file,
+                p.name.span,
+            )
+            continue
+        if p.name.text in args:
+            scope.bag.error(
+                "E201",
+                f"skill parameter '{p.name.text}' has the name of one of the skill's arguments",
+                decl.file,
+                p.name.span,
+            )
+            continue
         if p.name.text in seen:
             scope.bag.error(
                 "E201",
@@ -228,7 +250,7 @@ def _skill_parameters(scope: Scope, decl: Decl[ast.SkillDecl]) -> list[SkillPara
     return out
 
 
-def range_dimension(ctx: Ctx, rng: ast.ParamRange) -> tuple[Dim, str]:
+def range_dimension(ctx: Ctx, rng: ast.ParamRange) -> tuple[Dim, str | None]:
     """The dimension a range is written in: from its trailing unit, else its bounds' units."""
     for text, span in (
         (rng.unit, rng.unit_span),
@@ -239,8 +261,8 @@ def range_dimension(ctx: Ctx, rng: ast.ParamRange) -> tuple[Dim, str]:
             got = unit_of(ctx, text, span, None, "the range")
             if got is not None:
                 return got[1], text
-            return DIMENSIONLESS, "1"
-    return DIMENSIONLESS, "1"
+            return DIMENSIONLESS, None
+    return DIMENSIONLESS, None
 
 
 def skill_parameter(
@@ -290,9 +312,17 @@ def skill_parameter(
                 ctx.file,
                 p.default.span,
             )
+    if default is None and p.default is None and p.kind != "choice":
+        ctx.bag.error(
+            "E507",
+            f"{what} needs a value: give it a default (`= value`) or a range",
+            ctx.file,
+            p.name.span,
+        )
+        return None
     prior = _prior(ctx, p, dim, unit_text, low, high, what)
     if p.kind == "int" and default is not None:
-        default = float(round(default))
+        default = int(round(default))
     return SkillParameter(
         name=p.name.text,
         type=p.kind,

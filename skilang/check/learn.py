@@ -269,7 +269,7 @@ def _fix(
     scope: Scope, ctx: Ctx, skill: str, p: SkillParameter, item: ast.FixParam
 ) -> SkillParameter | None:
     what = f"'{skill}.{p.name}'"
-    value: float | str
+    value: int | float | str
     if p.type == "choice":
         if not isinstance(item.value, ast.NameValue) or item.value.name.text not in p.choices:
             scope.bag.error(
@@ -296,7 +296,7 @@ def _fix(
                 item.value.span,
             )
             return None
-        value = v
+        value = int(v) if p.type == "int" else v
     return p.model_copy(update={"learnable": False, "default": value})
 
 

@@ -8,6 +8,7 @@ quantities always accept bare numbers).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from skilang import ast
@@ -54,12 +55,23 @@ def to_si(
     bare_ok: bool = False,
 ) -> float | None:
     """The number in SI units, or None after reporting why it cannot be converted."""
-    if number.unit is not None:
-        got = unit_of(ctx, number.unit, number.unit_span, expected, what)
-        return None if got is None else number.value * got[0]
-    if group_unit is not None:
-        got = unit_of(ctx, group_unit, group_span, expected, what)
-        return None if got is None else number.value * got[0]
+    if number.unit is not None or group_unit is not None:
+        if number.unit is not None:
+            got = unit_of(ctx, number.unit, number.unit_span, expected, what)
+        else:
+            got = unit_of(ctx, group_unit, group_span, expected, what)
+        if got is None:
+            return None
+        value = number.value * got[0]
+        if not math.isfinite(value):
+            ctx.bag.error(
+                "E404",
+                f"{what}: {number.text} overflows when converted to SI",
+                ctx.file,
+                number.span,
+            )
+            return None
+        return value
     if expected != DIMENSIONLESS and not bare_ok:
         ctx.bag.error(
             "E403",

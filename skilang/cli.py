@@ -1,0 +1,184 @@
+"""The `skilang` command line. Heavy libraries are imported inside the commands, so that
+`skilang --help` and `skilang check` start fast.
+
+Exit status: 0 success, 1 errors in the input (or a failed job), 2 usage errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from skilang import __version__
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="skilang",
+        description="Declare contact-rich robot tasks: check them, plan them, build behaviour "
+        "trees and learning scenarios.",
+    )
+    p.add_argument("--version", action="version", version=f"skilang {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    c = sub.add_parser(
+        "check",
+        help="report the diagnostics of task files",
+        description="Parse and check task files; print every diagnostic.",
+    )
+    c.add_argument("files", nargs="+", metavar="FILE")
+    c.add_argument(
+        "--format",
+        choices=("text", "json"),
+        default="text",
+        help="diagnostics as text (default) or JSON on stdout",
+    )
+    c.set_defaults(func=_cmd_check)
+
+    k = sub.add_parser(
+        "compile",
+        help="compile a task: PDDL, plan, behaviour tree, scenario",
+        description="Check a task, emit PDDL, solve it with a planner, and write domain.pddl, "
+        "problem.pddl, plan.txt, bt.xml, bt.txt and scenario.json to DIR.",
+    )
+    k.add_argument("file", metavar="FILE")
+    k.add_argument(
+        "-o",
+        "--out",
+        metavar="DIR",
+        default=None,
+        help="output folder (default: build/<task name>)",
+    )
+    k.add_argument(
+        "--planner",
+        choices=("fast-downward", "pyperplan"),
+        default="fast-downward",
+        help="the planner (default: fast-downward)",
+    )
+    k.add_argument(
+        "--timeout",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="planner time limit in seconds (default: 60)",
+    )
+    k.add_argument(
+        "--format",
+        choices=("text", "json"),
+        default="text",
+        help="summary and diagnostics as text (default) or JSON on stdout",
+    )
+    k.set_defaults(func=_cmd_compile)
+    return p
+
+
+def _print_diagnostics(result_diags: list, sources: object, fmt: str) -> None:
+    from skilang.diagnostics import render_text
+
+    if fmt == "text":
+        for d in result_diags:
+            print(render_text(d, sources), file=sys.stderr)  # type: ignore[arg-type]
+
+
+def _summary_line(diags: list) -> str:
+    errors = sum(1 for d in diags if d.severity == "error")
+    warnings = sum(1 for d in diags if d.severity == "warning")
+    return f"{errors} error{'s' if errors != 1 else ''}, {warnings} warning" + (
+        "s" if warnings != 1 else ""
+    )
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from skilang.diagnostics import render_json
+    from skilang.frontend import check_file
+
+    all_diags = []
+    failed = False
+    for path in args.files:
+        result = check_file(path)
+        _print_diagnostics(result.diagnostics, result.sources, args.format)
+        all_diags.extend(result.diagnostics)
+        failed = failed or any(d.severity == "error" for d in result.diagnostics)
+    if args.format == "json":
+        print(render_json(all_diags))
+    else:
+        status = "failed" if failed else "ok"
+        print(
+            f"checked {len(args.files)} file{'s' if len(args.files) != 1 else ''}: "
+            f"{_summary_line(all_diags)} ({status})",
+            file=sys.stderr,
+        )
+    return 1 if failed else 0
+
+
+def _cmd_compile(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from skilang.compiler import compile_file, write_outputs
+    from skilang.diagnostics import render_json
+
+    result = compile_file(args.file, planner=args.planner, timeout_s=args.timeout)
+    _print_diagnostics(result.diagnostics, result.sources, args.format)
+    if not result.ok:
+        if args.format == "json":
+            print(render_json(result.diagnostics))
+        else:
+            print(f"compilation failed: {_summary_line(result.diagnostics)}", file=sys.stderr)
+        return 1
+    assert result.task is not None and result.plan is not None and result.scenario is not None
+    out = Path(args.out) if args.out else Path("build") / result.task.name
+    written = write_outputs(result, out)
+    if args.format == "json":
+        print(
+            json.dumps(
+                {
+                    "ok": True,
+                    "out": str(out),
+                    "files": [str(p) for p in written],
+                    "plan": [s.text() for s in result.plan.steps],
+                    "learnable": [p.name for p in result.scenario.parameters],
+                    "diagnostics": json.loads(render_json(result.diagnostics))["diagnostics"],
+                },
+                indent=2,
+            )
+        )
+        return 0
+    print(
+        f"{result.task.name}: {len(result.plan.steps)}-step plan "
+        f"({result.plan.planner}, {result.planning_s * 1000:.0f} ms)"
+    )
+    for s in result.plan.steps:
+        print(f"  {s.index:>2}. {s.text()}")
+    params = result.scenario.parameters
+    if params:
+        print(f"learnable parameters ({len(params)}):")
+        for p in params:
+            rng = (
+                f"[{p.low:g}, {p.high:g}] {p.unit}"
+                if p.low is not None
+                else "{" + ", ".join(p.choices) + "}"
+            )
+            print(f"  {p.name:<32} {p.type:<6} {rng}  default {p.default}")
+    else:
+        print("no learnable parameters")
+    print(f"wrote {', '.join(p.name for p in written)} to {out}/")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except BrokenPipeError:
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,121 @@
+"""The learning scenario: everything `skilang learn` needs, as one JSON document.
+
+It names the learnable parameters of the planned skill instances (one per `skill.parameter`,
+shared by every planned instance of that skill), their SI ranges, defaults and priors; the
+fixed parameter values; the objectives with their reward terms; the randomisation; the budget;
+and, so that the document is self-contained, the plan and the resolved task model.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict
+
+from skilang.model import Objective, OptimizerSpec, Prior, Randomization, TaskModel
+from skilang.plan import Plan
+
+SCENARIO_VERSION = 1
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(frozen=True, defer_build=True, extra="forbid")
+
+
+class LearnableParameter(_Model):
+    """`name` is qualified (`skill.parameter`); values in SI `unit`; `steps` are the plan
+    step indices (1-based) whose skill instance uses it."""
+
+    name: str
+    skill: str
+    parameter: str
+    type: Literal["real", "int", "choice"]
+    low: float | None = None
+    high: float | None = None
+    unit: str = "1"
+    default: int | float | str | None = None
+    choices: list[str] = []
+    prior: Prior | None = None
+    steps: list[int]
+
+
+class FixedParameter(_Model):
+    name: str
+    value: int | float | str | None
+    unit: str = "1"
+    steps: list[int]
+
+
+class Budget(_Model):
+    evaluations: int
+    worlds: int
+    episode_s: float
+    seed: int
+
+
+class Scenario(_Model):
+    version: int = SCENARIO_VERSION
+    task_name: str
+    source: str
+    budget: Budget
+    optimizer: OptimizerSpec
+    parameters: list[LearnableParameter]
+    fixed: list[FixedParameter]
+    objectives: list[Objective]
+    randomization: Randomization
+    plan: Plan
+    task: TaskModel
+
+    def parameter(self, name: str) -> LearnableParameter | None:
+        return next((p for p in self.parameters if p.name == name), None)
+
+
+def build_scenario(task: TaskModel, plan: Plan) -> Scenario:
+    """Collects the parameters of the skills the plan uses, in order of first use."""
+    steps_of: dict[str, list[int]] = {}
+    for step in plan.steps:
+        steps_of.setdefault(step.skill, []).append(step.index)
+    learnable: list[LearnableParameter] = []
+    fixed: list[FixedParameter] = []
+    for skill_name, steps in steps_of.items():
+        skill = task.skill(skill_name)
+        assert skill is not None, f"plan names unknown skill {skill_name}"
+        for p in skill.parameters:
+            name = f"{skill.name}.{p.name}"
+            if p.learnable:
+                learnable.append(
+                    LearnableParameter(
+                        name=name,
+                        skill=skill.name,
+                        parameter=p.name,
+                        type=p.type,
+                        low=p.low,
+                        high=p.high,
+                        unit=p.unit,
+                        default=p.default,
+                        choices=p.choices,
+                        prior=p.prior,
+                        steps=steps,
+                    )
+                )
+            else:
+                fixed.append(FixedParameter(name=name, value=p.default, unit=p.unit, steps=steps))
+    spec = task.learning
+    budget = Budget(
+        evaluations=spec.evaluations if spec else 0,
+        worlds=spec.worlds if spec else 1,
+        episode_s=spec.episode_s if spec else 10.0,
+        seed=spec.seed if spec else 0,
+    )
+    return Scenario(
+        task_name=task.name,
+        source=task.file,
+        budget=budget,
+        optimizer=spec.optimizer if spec else OptimizerSpec(name="default"),
+        parameters=learnable,
+        fixed=fixed,
+        objectives=spec.objectives if spec else [],
+        randomization=task.randomization,
+        plan=plan,
+        task=task,
+    )
