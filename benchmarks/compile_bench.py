@@ -3,8 +3,9 @@
     python benchmarks/compile_bench.py [TASK] [--runs N]
 
 Runs `skilang compile TASK` as a fresh process N times and reports the median wall time,
-next to (a) a bare Python start-up and (b) the planner alone on the same PDDL, each also a fresh
-process. The target for tasks/peg_in_hole.sk is under 0.5 s.
+next to (a) a bare Python start-up and (b) Fast Downward's own driver on the emitted PDDL
+(what planning alone costs a user who already has PDDL), each also a fresh process. The
+target for tasks/peg_in_hole.sk is under 0.5 s.
 """
 
 from __future__ import annotations
@@ -44,12 +45,18 @@ def main() -> int:
         compile_cmd = [*skilang, "compile", args.task, "-o", str(out)]
         subprocess.run(compile_cmd, check=True, stdout=subprocess.DEVNULL)
         _time(compile_cmd, 2, work)  # warm the file cache and lark's grammar cache
+        from skilang.planners.fd_install import locate
+
+        driver = locate().driver
         planner_cmd = [
             str(exe),
-            "-c",
-            "import sys; from skilang.planners import get_planner; "
-            "from skilang.planners.raw import solve_files; "
-            f"solve_files({str(out / 'domain.pddl')!r}, {str(out / 'problem.pddl')!r})",
+            str(driver),
+            "--plan-file",
+            str(work / "fd_plan"),
+            "--alias",
+            "lama-first",
+            str(out / "domain.pddl"),
+            str(out / "problem.pddl"),
         ]
         startup = _time([str(exe), "-c", "pass"], args.runs, work)
         planner = _time(planner_cmd, args.runs, work)
@@ -58,15 +65,15 @@ def main() -> int:
     print(f"task: {args.task}  ({args.runs} runs each, fresh processes, median)")
     print(f"  python start-up          {med(startup) * 1000:7.1f} ms")
     print(
-        f"  planner alone            {med(planner) * 1000:7.1f} ms   (process with the "
-        "planner adapter on the emitted PDDL)"
+        f"  Fast Downward alone      {med(planner) * 1000:7.1f} ms   (its own driver, "
+        "lama-first, on the emitted PDDL)"
     )
     print(
         f"  skilang compile          {med(whole) * 1000:7.1f} ms   (min "
         f"{min(whole) * 1000:.1f}, max {max(whole) * 1000:.1f})"
     )
-    print(f"  ratio compile / planner alone: {med(whole) / med(planner):.2f}")
-    print(f"  compiler's own share: {(med(whole) - med(planner)) * 1000:.1f} ms")
+    print(f"  ratio compile / Fast Downward alone: {med(whole) / med(planner):.2f}")
+    print(f"  ratio compile / python start-up:     {med(whole) / med(startup):.2f}")
     verdict = "meets" if med(whole) < 0.5 else "MISSES"
     print(f"  target < 500 ms: {verdict}")
     return 0

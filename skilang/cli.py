@@ -114,13 +114,21 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_compile(args: argparse.Namespace) -> int:
+    prepared = None
+    if args.planner == "fast-downward":
+        # Before the heavy imports: the translator starts up on the other core meanwhile.
+        from skilang.planners.fd_install import start_translator
+
+        prepared = start_translator()
     import json
     from pathlib import Path
 
     from skilang.compiler import compile_file, write_outputs
     from skilang.diagnostics import render_json
 
-    result = compile_file(args.file, planner=args.planner, timeout_s=args.timeout)
+    result = compile_file(
+        args.file, planner=args.planner, timeout_s=args.timeout, prepared=prepared
+    )
     _print_diagnostics(result.diagnostics, result.sources, args.format)
     if not result.ok:
         if args.format == "json":
@@ -180,5 +188,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def entry() -> None:
+    """The console script. The commands are short-lived: the cyclic garbage collector is off
+    (the imports create many objects and nothing here builds cycles worth collecting), and the
+    process ends without the interpreter's teardown once the output is flushed, which saves
+    ~10 % of a compile. Long-running commands re-enable the collector."""
+    import gc
+    import os
+
+    gc.disable()
+    code = main()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except BrokenPipeError:
+        code = code or 1
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

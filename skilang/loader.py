@@ -67,7 +67,7 @@ def load_program(path: str, bag: DiagnosticBag, text: str | None = None) -> Load
     seen: set[Path] = {root_path.resolve()}
     ordered: list[ast.Module] = []
     _load_imports(root, root_path, program, bag, seen, ordered)
-    program.modules = ordered + [root]
+    program.modules = [*ordered, root]
     return program
 
 

@@ -98,7 +98,7 @@ def _diag(code: str, message: str, path: str, span: ast.Span) -> Diagnostic:
 def _describe(expected: set[str] | frozenset[str]) -> str:
     names = sorted({_TERMINAL_NAMES.get(t, _keyword_of(t)) for t in expected})
     if len(names) > 8:
-        names = names[:8] + ["..."]
+        names = [*names[:8], "..."]
     return ", ".join(names)
 
 

@@ -6,7 +6,8 @@ from pydantic import BaseModel, ConfigDict
 
 
 class PlanStep(BaseModel):
-    """One planned skill instance: `skill` with its typed parameters bound to world objects."""
+    """One planned skill instance: `skill` with its typed parameters bound to world objects.
+    `index` is the 1-based position in the plan."""
 
     model_config = ConfigDict(frozen=True, defer_build=True)
 

@@ -67,7 +67,7 @@ def _clean_state() -> Iterator[None]:
 def _plan(*steps: tuple[str, dict[str, str]]) -> Plan:
     return Plan(
         planner="hand",
-        steps=[PlanStep(index=i, skill=s, args=a) for i, (s, a) in enumerate(steps)],
+        steps=[PlanStep(index=i, skill=s, args=a) for i, (s, a) in enumerate(steps, start=1)],
     )
 
 
@@ -92,7 +92,6 @@ def peg_sorting_steps() -> list[tuple[str, dict[str, str]]]:
             ("pick", {"arm": "arm", "obj": peg, "where": slot}),
             _go(slot, above),
             ("peg_insertion", {"arm": "arm", "peg": peg, "box": box, "approach": above}),
-            ("release", {"arm": "arm", "peg": peg, "box": box}),
         ]
         current = above
     return steps
@@ -118,7 +117,7 @@ def test_spec_has_one_subtree_per_step_with_stable_names(peg_sorting: TaskModel)
     spec = build_tree(peg_sorting, _plan(*peg_sorting_steps()))
     root = spec.root
     assert isinstance(root, SequenceNode) and root.memory and root.name == "peg_sorting"
-    assert len(root.children) == 15
+    assert len(root.children) == 12
     first = root.children[0]
     assert isinstance(first, SequenceNode) and first.memory
     assert first.name == "step1_go_to_linear"
@@ -140,7 +139,7 @@ def test_spec_has_one_subtree_per_step_with_stable_names(peg_sorting: TaskModel)
     assert [a.text() for a in effects.add] == ["at(arm, slot1)"]
     assert [a.text() for a in effects.delete] == ["at(arm, home)"]
     names = [n.name for n in spec.nodes()]
-    assert len(names) == len(set(names)) == 1 + 15 * 5
+    assert len(names) == len(set(names)) == 1 + 12 * 5
     assert TreeSpec.model_validate_json(spec.model_dump_json()) == spec
 
 
@@ -193,18 +192,18 @@ def test_peg_sorting_runs_symbolically_to_the_goal(peg_sorting: TaskModel) -> No
 
 def test_a_violated_precondition_fails_the_tree_at_that_step(peg_sorting: TaskModel) -> None:
     steps = peg_sorting_steps()
-    steps[5], steps[6] = steps[6], steps[5]  # pick peg2 before moving to its slot
+    steps[4], steps[5] = steps[5], steps[4]  # pick peg2 before moving to its slot
     world = peg_sorting.world_graph()
     tree = build_pytrees(
         build_tree(peg_sorting, _plan(*steps)), peg_sorting, "symbolic", world=world
     )
     _run(tree)
     assert tree.root.status == Status.FAILURE
-    pre = _node(tree, "step6_pre")
+    pre = _node(tree, "step5_pre")
     assert pre.status == Status.FAILURE
     assert "at(arm, slot2)" in pre.feedback_message
-    assert _node(tree, "step5_effects").status == Status.SUCCESS
-    for n in range(6, 16):
+    assert _node(tree, "step4_effects").status == Status.SUCCESS
+    for n in range(5, 13):
         assert _node(tree, f"step{n}_run").status == Status.INVALID
     assert world.holds("inserted", "peg1", "box1")
     assert not world.holds("holding", "arm", "peg2") and world.holds("hand_empty", "arm")
@@ -263,7 +262,11 @@ def test_registered_implementations_run_and_observe(peg_in_hole: TaskModel) -> N
         "path_velocity": 0.0,
         "path_distance": pytest.approx(0.003),
     }
-    assert [c.text() for c in insertion.observed] == ["inserted(peg, box)"]
+    assert [c.text() for c in insertion.observed] == [
+        "inserted(peg, box)",
+        "not holding(arm, peg)",
+        "hand_empty(arm)",
+    ]
     assert _node(tree, "step2_post").trusted == []
     assert world_model().holds("inserted", "peg", "box")
 
@@ -332,11 +335,10 @@ def test_btcpp_xml_declares_every_leaf_and_port(peg_sorting: TaskModel) -> None:
     assert {m.tag for m in models} == {"Action", "Condition"}
     assert set(declared) == {"ApplyEffects", "CheckConditions", "GoToLinear", "Pick"} | {
         "PegInsertion",
-        "Release",
     }
     composites = {"Sequence", "ReactiveSequence", "Fallback", "ReactiveFallback", "Parallel"}
     leaves = [e for e in tree.iter() if e.tag not in composites and e is not tree]
-    assert len(leaves) == 15 * 4
+    assert len(leaves) == 12 * 4
     for leaf in leaves:
         assert leaf.tag in declared, leaf.tag
         assert set(leaf.attrib) - {"name"} <= declared[leaf.tag], leaf.tag
@@ -436,7 +438,7 @@ def test_text_rendering_is_deterministic_and_mentions_every_step(peg_sorting: Ta
     for n, step in enumerate(plan.steps, start=1):
         assert f"step{n}_{step.skill} [sequence Ⓜ]" in text
         assert f"step{n}_run: run {step.skill}(" in text
-    assert "├── {-} step1_go_to_linear" in text and "└── {-} step15_release" in text
+    assert "├── {-} step1_go_to_linear" in text and "└── {-} step12_peg_insertion" in text
     assert "check pre at(arm, home), not at(arm, slot1)" in text
     assert "apply add at(arm, slot1); delete at(arm, home)" in text
 

@@ -19,7 +19,6 @@ from skilang.model import (
 )
 from skilang.units import DIMENSIONLESS, Dim, si_unit
 
-
 #: Names a skill parameter cannot have: BehaviorTree.CPP reserves them as node attributes.
 RESERVED_PARAMETER_NAMES = frozenset({"name", "ID", "_description", "_autoremap"})
 
@@ -301,17 +300,16 @@ def skill_parameter(
     default = _number_value(ctx, p.default, dim, unit_text, what, p.kind)
     if default is None and low is not None and high is not None and p.default is None:
         default = min(max(0.0, low), high)
-    if default is not None and isinstance(default, float):
-        if low is not None and high is not None and not low <= default <= high:
-            assert p.default is not None
-            ctx.bag.error(
-                "E502",
-                f"the default of {what} is outside its range "
-                f"[{p.range.low.text}, {p.range.high.text}]"  # type: ignore[union-attr]
-                f"{' ' + p.range.unit if p.range and p.range.unit else ''}",
-                ctx.file,
-                p.default.span,
-            )
+    outside = low is not None and high is not None and not low <= (default or 0.0) <= high
+    if isinstance(default, float) and outside and p.default is not None and p.range is not None:
+        unit = f" {p.range.unit}" if p.range.unit else ""
+        ctx.bag.error(
+            "E502",
+            f"the default of {what} is outside its range "
+            f"[{p.range.low.text}, {p.range.high.text}]{unit}",
+            ctx.file,
+            p.default.span,
+        )
     if default is None and p.default is None and p.kind != "choice":
         ctx.bag.error(
             "E507",
@@ -322,7 +320,7 @@ def skill_parameter(
         return None
     prior = _prior(ctx, p, dim, unit_text, low, high, what)
     if p.kind == "int" and default is not None:
-        default = int(round(default))
+        default = round(default)
     return SkillParameter(
         name=p.name.text,
         type=p.kind,
