@@ -138,7 +138,11 @@ def _cmd_compile(args: argparse.Namespace) -> int:
         return 1
     assert result.task is not None and result.plan is not None and result.scenario is not None
     out = Path(args.out) if args.out else Path("build") / result.task.name
-    written = write_outputs(result, out)
+    try:
+        written = write_outputs(result, out)
+    except OSError as exc:
+        print(f"error: cannot write the outputs to {out}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
     if args.format == "json":
         print(
             json.dumps(
@@ -169,7 +173,8 @@ def _cmd_compile(args: argparse.Namespace) -> int:
                 if p.low is not None
                 else "{" + ", ".join(p.choices) + "}"
             )
-            print(f"  {p.name:<32} {p.type:<6} {rng}  default {p.default}")
+            default = f"{p.default:g}" if isinstance(p.default, float) else p.default
+            print(f"  {p.name:<32} {p.type:<6} {rng:<22} default {default} {p.unit}")
     else:
         print("no learnable parameters")
     print(f"wrote {', '.join(p.name for p in written)} to {out}/")

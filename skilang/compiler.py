@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from skilang.bt.spec import TreeSpec, build_tree
+from skilang.check import is_task
 from skilang.diagnostics import Diagnostic, DiagnosticBag, SourceCache
 from skilang.frontend import CheckResult, check_file
 from skilang.model import TaskModel
@@ -73,6 +74,17 @@ def compile_file(
     result = CompileResult(check=check, diagnostics=list(check.diagnostics))
     result.timings["check"] = time.perf_counter() - t0
     task = check.task
+    if task is not None and check.ok and not is_task(check.program):
+        bag = DiagnosticBag()
+        bag.error(
+            "E606",
+            "this is a library module (no world block): `skilang compile` needs a task with a "
+            "world and a goal; `skilang check` checks modules",
+            task.file,
+            None,
+        )
+        result.diagnostics.extend(bag.items)
+        task = None
     if task is None or not check.ok:
         if prepared is not None:
             prepared.close()  # type: ignore[attr-defined]

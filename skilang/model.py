@@ -134,7 +134,19 @@ class CategoricalPrior(Frozen):
 Prior = Annotated[NormalPrior | UniformPrior | CategoricalPrior, Field(discriminator="kind")]
 
 
-class SkillParameter(Frozen):
+class ParameterDomain(Frozen):
+    """A parameter's type and values, SI `unit`: a real or integer range, or a set of choices."""
+
+    type: Literal["real", "int", "choice"]
+    low: float | None = None
+    high: float | None = None
+    unit: str = "1"
+    default: int | float | str | None = None
+    choices: list[str] = []
+    prior: Prior | None = None
+
+
+class SkillParameter(ParameterDomain):
     """A tunable or fixed parameter of a skill, in SI units.
 
     `learnable` is the effective status for this task (the skill's `learn`/`param` declaration
@@ -142,14 +154,7 @@ class SkillParameter(Frozen):
     """
 
     name: str
-    type: Literal["real", "int", "choice"]
     learnable: bool
-    low: float | None = None
-    high: float | None = None
-    unit: str = "1"
-    default: int | float | str | None = None
-    choices: list[str] = []
-    prior: Prior | None = None
     declared_learnable: bool
 
 

@@ -8,11 +8,9 @@ and, so that the document is self-contained, the plan and the resolved task mode
 
 from __future__ import annotations
 
-from typing import Literal
-
 from pydantic import BaseModel, ConfigDict
 
-from skilang.model import Objective, OptimizerSpec, Prior, Randomization, TaskModel
+from skilang.model import Objective, OptimizerSpec, ParameterDomain, Randomization, TaskModel
 from skilang.plan import Plan
 
 SCENARIO_VERSION = 1
@@ -22,20 +20,13 @@ class _Model(BaseModel):
     model_config = ConfigDict(frozen=True, defer_build=True, extra="forbid")
 
 
-class LearnableParameter(_Model):
+class LearnableParameter(ParameterDomain):
     """`name` is qualified (`skill.parameter`); values in SI `unit`; `steps` are the plan
     step indices (1-based) whose skill instance uses it."""
 
     name: str
     skill: str
     parameter: str
-    type: Literal["real", "int", "choice"]
-    low: float | None = None
-    high: float | None = None
-    unit: str = "1"
-    default: int | float | str | None = None
-    choices: list[str] = []
-    prior: Prior | None = None
     steps: list[int]
 
 
@@ -83,19 +74,10 @@ def build_scenario(task: TaskModel, plan: Plan) -> Scenario:
         for p in skill.parameters:
             name = f"{skill.name}.{p.name}"
             if p.learnable:
+                domain = p.model_dump(include=set(ParameterDomain.model_fields))
                 learnable.append(
                     LearnableParameter(
-                        name=name,
-                        skill=skill.name,
-                        parameter=p.name,
-                        type=p.type,
-                        low=p.low,
-                        high=p.high,
-                        unit=p.unit,
-                        default=p.default,
-                        choices=p.choices,
-                        prior=p.prior,
-                        steps=steps,
+                        name=name, skill=skill.name, parameter=p.name, steps=steps, **domain
                     )
                 )
             else:

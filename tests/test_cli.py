@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -79,6 +81,16 @@ def test_compile_writes_outputs(tmp_path: Path) -> None:
     )
     assert j.returncode == 0, j.stderr
     assert json.loads(j.stdout)["plan"][1].startswith("push(")
+
+
+def test_compile_refuses_modules_and_unwritable_outputs(tmp_path: Path) -> None:
+    r = run("compile", "stdlib_skills/manipulation.sk", "-o", str(tmp_path / "lib"))
+    assert r.returncode == 1 and "error[E606]" in r.stderr and "library module" in r.stderr
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    r = run("compile", "tasks/push.sk", "-o", str(blocker / "out"))
+    assert r.returncode == 1 and "cannot write the outputs" in r.stderr
+    assert "Traceback" not in r.stderr
 
 
 def test_compile_error_exit_1(tmp_path: Path) -> None:

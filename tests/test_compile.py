@@ -10,6 +10,8 @@ import pytest
 from skilang.compiler import OUTPUT_FILES, compile_file, write_outputs
 from skilang.val import parse_pddl, validate_plan
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parent.parent
 TASKS = sorted((ROOT / "tasks").glob("*.sk"))
 PLANNERS = ["fast-downward", "pyperplan"]

@@ -7,6 +7,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -116,8 +117,11 @@ def byte_mutations(draw: st.DrawFn) -> bytes:
     return bytes(data)
 
 
+pytestmark = pytest.mark.slow
+
+# 800 + 700 + 600 = 2,100 mutated inputs per run.
 FUZZ = settings(
-    max_examples=700,
+    max_examples=800,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
     database=None,
@@ -130,7 +134,12 @@ def test_token_mutations(text: str) -> None:
     _assert_located(text, "fuzz.sk")
 
 
-@FUZZ
+@settings(
+    max_examples=700,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    database=None,
+)
 @given(line_deletions())
 def test_line_deletions(text: str) -> None:
     _assert_located(text, "fuzz.sk")

@@ -201,14 +201,14 @@ def _conditions(
             else:
                 types.append(var_types[arg.text])
         check_atom_against_predicate(scope, lit.atom, file, types, where)
-        out.append(
-            Condition(
-                predicate=lit.atom.predicate.text,
-                args=[a.text for a in lit.atom.args],
-                negated=lit.negated,
-            )
-        )
+        out.append(condition_of(lit))
     return out
+
+
+def condition_of(lit: ast.LiteralNode) -> Condition:
+    return Condition(
+        predicate=lit.atom.predicate.text, args=[a.text for a in lit.atom.args], negated=lit.negated
+    )
 
 
 def _skill_parameters(scope: Scope, decl: Decl[ast.SkillDecl]) -> list[SkillParameter]:

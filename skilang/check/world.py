@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from skilang import ast
-from skilang.check.declarations import check_atom_against_predicate, check_type_name
+from skilang.check.declarations import check_atom_against_predicate, check_type_name, condition_of
 from skilang.check.properties import property_value
 from skilang.check.scope import Scope
 from skilang.model import Atom, Condition, PropertyValue, WorldObject
@@ -82,11 +82,5 @@ def check_goal(scope: Scope, goals: list[tuple[ast.GoalDecl, str]]) -> list[Cond
     for goal, file in goals:
         for lit in goal.literals:
             if _ground_atom(scope, lit.atom, file, "the goal"):
-                out.append(
-                    Condition(
-                        predicate=lit.atom.predicate.text,
-                        args=[a.text for a in lit.atom.args],
-                        negated=lit.negated,
-                    )
-                )
+                out.append(condition_of(lit))
     return out
