@@ -172,6 +172,17 @@ def test_spec_rejects_plans_that_do_not_fit_the_task(
 # ---- symbolic execution -----------------------------------------------------------------------
 
 
+def test_hand_written_plans_are_valid(peg_sorting: TaskModel) -> None:
+    """The plans these tests build by hand are real plans: VAL accepts them."""
+    from skilang.pddl import emit_pddl, plan_to_text
+    from skilang.val import validate_plan
+
+    pddl = emit_pddl(peg_sorting)
+    plan = _plan(*peg_sorting_steps())
+    result = validate_plan(pddl.domain, pddl.problem, plan_to_text(plan, pddl))
+    assert result.ok, result.output
+
+
 def test_peg_sorting_runs_symbolically_to_the_goal(peg_sorting: TaskModel) -> None:
     tree = build_pytrees(
         build_tree(peg_sorting, _plan(*peg_sorting_steps())), peg_sorting, "symbolic"
