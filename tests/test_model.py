@@ -35,7 +35,7 @@ def test_properties_are_si(peg: TaskModel) -> None:
     assert box is not None
     assert box.properties["hole_radius"] == ScalarValue(value=0.0075, unit="m")
     size = box.properties["size"]
-    assert isinstance(size, VectorValue) and size.values == pytest.approx([0.12, 0.12, 0.06])
+    assert isinstance(size, VectorValue) and size.values == pytest.approx([0.12, 0.12, 0.1])
     pose = box.properties["pose"]
     assert isinstance(pose, PoseValue) and pose.position == pytest.approx((0.55, 0.0, 0.3))
     arm = peg.object("arm")

@@ -1,0 +1,93 @@
+"""The robot: the iiwa 14 model shared by MuJoCo (simulation) and pinocchio (the controller).
+
+Frames and units: joint positions in rad, velocities in rad/s, torques in Nm; the world frame
+is the robot base frame (z up); the tool point is the `flange` site (REFERENCE section 3), or a
+tool tip offset from it along the flange's z axis. Jacobians are 6 x 7, linear rows first, in
+the LOCAL_WORLD_ALIGNED convention (the point's velocity and the body's angular velocity, both
+in world axes), which is what `mujoco.mj_jacSite` returns.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+ASSETS = Path(__file__).resolve().parent / "assets"
+IIWA14_XML = ASSETS / "iiwa14.xml"
+
+#: iiwa 14 R820 limits (REFERENCE section 3).
+TORQUE_LIMITS = np.array([320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0])  # Nm
+VELOCITY_LIMITS = np.deg2rad([85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0])  # rad/s
+POSITION_LIMITS = np.array([2.96706, 2.0944, 2.96706, 2.0944, 2.96706, 2.0944, 3.05433])  # rad
+HOME = np.array([0.0, 0.785398, 0.0, -1.5708, 0.0, 0.785398, 0.0])  # rad
+FLANGE = "flange"
+NQ = 7
+
+
+@dataclass
+class RobotState:
+    """Everything the controller needs at one instant, from pinocchio.
+
+    `pose`: tool point position (m) and rotation matrix (world frame); `jac`: 6x7 tool
+    Jacobian; `djac_dq`: dJ/dt * dq (6,); `mass`: joint-space inertia incl. armature (7x7);
+    `bias`: Coriolis, centrifugal and gravity torques (7,).
+    """
+
+    q: np.ndarray
+    dq: np.ndarray
+    position: np.ndarray
+    rotation: np.ndarray
+    jac: np.ndarray
+    djac_dq: np.ndarray
+    mass: np.ndarray
+    bias: np.ndarray
+
+
+class RobotModel:
+    """Pinocchio's view of the same MJCF file MuJoCo simulates, with an optional tool point
+    `tool_offset` (m) along the flange's z axis."""
+
+    def __init__(self, xml: Path = IIWA14_XML, tool_offset: float = 0.0) -> None:
+        self.xml = xml
+        self.model = pin.buildModelFromMJCF(str(xml))
+        self.data = self.model.createData()
+        flange = self.model.getFrameId(FLANGE)
+        if tool_offset:
+            parent = self.model.frames[flange]
+            placement = parent.placement * pin.SE3(np.eye(3), np.array([0.0, 0.0, tool_offset]))
+            frame = pin.Frame("tool", parent.parentJoint, flange, placement, pin.FrameType.OP_FRAME)
+            self.frame = self.model.addFrame(frame)
+            self.data = self.model.createData()
+        else:
+            self.frame = flange
+        self.tool_offset = tool_offset
+
+    @cached_property
+    def torque_limits(self) -> np.ndarray:
+        return TORQUE_LIMITS.copy()
+
+    def state(self, q: np.ndarray, dq: np.ndarray) -> RobotState:
+        m, d, f = self.model, self.data, self.frame
+        pin.computeAllTerms(m, d, q, dq)  # M (upper triangle), nle, Jacobians, placements
+        pin.updateFramePlacements(m, d)
+        jac = pin.getFrameJacobian(m, d, f, pin.LOCAL_WORLD_ALIGNED)
+        # computeAllTerms leaves joint accelerations at zero, so the classical acceleration of
+        # the frame is exactly dJ/dt * dq.
+        pin.forwardKinematics(m, d, q, dq, np.zeros(NQ))
+        acc = pin.getFrameClassicalAcceleration(m, d, f, pin.LOCAL_WORLD_ALIGNED)
+        mass = np.triu(d.M) + np.triu(d.M, 1).T
+        oMf = d.oMf[f]
+        return RobotState(
+            q=q.copy(),
+            dq=dq.copy(),
+            position=oMf.translation.copy(),
+            rotation=oMf.rotation.copy(),
+            jac=jac.copy(),
+            djac_dq=np.concatenate([acc.linear, acc.angular]),
+            mass=mass,
+            bias=d.nle.copy(),
+        )

@@ -1,0 +1,197 @@
+"""One randomised world: the task's objects with the randomize block applied, poses resolved.
+
+Units and frames: SI; every position is in the world frame (the robot base frame, z up). A
+`Pose` object may be `relative_to` another object, with an `offset` in that object's frame; it
+is resolved here to a world position and orientation. Sampling is reproducible: world `i` of a
+run with seed `s` always draws the same values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from skilang.model import (
+    Perturbation,
+    PoseValue,
+    PropertyValue,
+    RefValue,
+    ScalarValue,
+    StringValue,
+    TaskModel,
+    VectorValue,
+)
+
+StartSet = Literal["known", "unknown", "all"]
+
+
+def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
+    """Rotation matrix of roll-pitch-yaw angles (rad; extrinsic x, then y, then z)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+@dataclass
+class WorldObjectState:
+    """An object of one world: type, raw property values (SI) and, when it has one, its
+    world position (m) and rotation (3x3)."""
+
+    name: str
+    type: str
+    props: dict[str, object]
+    position: np.ndarray | None = None
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+
+
+@dataclass
+class WorldInstance:
+    index: int
+    seed: int
+    objects: dict[str, WorldObjectState]
+    #: `object.property` -> the chosen start configuration object (e.g. `arm.start` -> `u3`).
+    starts: dict[str, str]
+    #: The sampled noise per randomised target, for the record (SI).
+    samples: dict[str, float]
+
+    def obj(self, name: str) -> WorldObjectState:
+        return self.objects[name]
+
+    def scalar(self, name: str, prop: str, default: float | None = None) -> float:
+        value = self.objects[name].props.get(prop, default)
+        if value is None:
+            raise KeyError(f"object '{name}' has no '{prop}'")
+        return float(value)  # type: ignore[arg-type]
+
+    def vector(self, name: str, prop: str, default: np.ndarray | None = None) -> np.ndarray:
+        value = self.objects[name].props.get(prop)
+        if value is None:
+            if default is None:
+                raise KeyError(f"object '{name}' has no '{prop}'")
+            return default.copy()
+        return np.asarray(value, dtype=float)
+
+    def ref(self, name: str, prop: str) -> str | None:
+        value = self.objects[name].props.get(prop)
+        return value if isinstance(value, str) else None
+
+    def joints(self, name: str) -> np.ndarray:
+        return self.vector(name, "joints")
+
+
+def _raw(value: PropertyValue) -> object:
+    if isinstance(value, ScalarValue):
+        return value.value
+    if isinstance(value, VectorValue):
+        return np.array(value.values)
+    if isinstance(value, PoseValue):
+        return np.array([*value.position, *value.rpy])
+    if isinstance(value, RefValue):
+        return value.object
+    assert isinstance(value, StringValue)
+    return value.value
+
+
+def _draw(p: Perturbation, rng: np.random.Generator) -> float:
+    d = p.distribution
+    x = rng.normal(d.a, d.b) if d.kind == "normal" else rng.uniform(d.a, d.b)
+    return float(x)
+
+
+def _apply(props: dict[str, object], p: Perturbation, x: float) -> float:
+    """Applies one perturbation; returns the value used (the noise for `add`)."""
+    current = props[p.property] if p.property in props else 0.0
+    if p.component is None:
+        nominal = float(current)  # type: ignore[arg-type]
+    else:
+        nominal = float(np.asarray(current)[p.component])
+    if p.mode == "add":
+        if p.clip_low is not None and p.clip_high is not None:
+            x = float(np.clip(x, p.clip_low, p.clip_high))
+        value = nominal + x
+    else:
+        if p.clip_low is not None and p.clip_high is not None:
+            x = float(np.clip(x, p.clip_low, p.clip_high))
+        value = x
+    if p.component is None:
+        props[p.property] = value
+    else:
+        arr = np.array(current, dtype=float)
+        arr[p.component] = value
+        props[p.property] = arr
+    return x
+
+
+def world_seed(seed: int, index: int) -> int:
+    """The seed of world `index` of a run seeded `seed` (independent streams per world)."""
+    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
+
+
+def sample_world(
+    task: TaskModel, seed: int, index: int, starts: StartSet = "known"
+) -> WorldInstance:
+    """World `index` of the run seeded `seed`: the randomize block applied to the task's world.
+
+    The start configuration is drawn uniformly from the `starts` set (known: for learning;
+    unknown: held out for evaluation; all: both).
+    """
+    rng = np.random.default_rng(world_seed(seed, index))
+    objects: dict[str, WorldObjectState] = {}
+    for o in task.objects:
+        props: dict[str, object] = {}
+        for ancestor in reversed(task.ancestors(o.type)):
+            td = task.type(ancestor)
+            for spec in td.properties if td else []:
+                if spec.default is not None:
+                    props[spec.name] = _raw(spec.default)
+        props.update({k: _raw(v) for k, v in o.properties.items()})
+        objects[o.name] = WorldObjectState(name=o.name, type=o.type, props=props)
+    samples: dict[str, float] = {}
+    for p in task.randomization.perturbations:
+        samples[p.target] = _apply(objects[p.object].props, p, _draw(p, rng))
+    chosen: dict[str, str] = {}
+    for s in task.randomization.starts:
+        pool = {"known": s.known, "unknown": s.unknown or s.known, "all": s.known + s.unknown}[
+            starts
+        ]
+        pick = pool[int(rng.integers(len(pool)))]
+        chosen[s.target] = pick
+        objects[s.object].props[s.property] = pick
+    world = WorldInstance(index=index, seed=seed, objects=objects, starts=chosen, samples=samples)
+    for name in objects:
+        _resolve_pose(world, name, set())
+    return world
+
+
+def _resolve_pose(world: WorldInstance, name: str, visiting: set[str]) -> None:
+    """World position and rotation of an object: its own `pose` or `position`, or its
+    `offset` in the frame of the object it is `relative_to`."""
+    o = world.objects[name]
+    if o.position is not None or name in visiting:
+        return
+    visiting.add(name)
+    props = o.props
+    if "pose" in props:
+        pose = np.asarray(props["pose"], dtype=float)
+        o.position, o.rotation = pose[:3].copy(), rpy_matrix(pose[3:])
+    elif "position" in props:
+        o.position = np.asarray(props["position"], dtype=float).copy()
+        if "orientation" in props:
+            o.rotation = rpy_matrix(np.asarray(props["orientation"], dtype=float))
+    elif isinstance(props.get("relative_to"), str):
+        ref = world.objects[str(props["relative_to"])]
+        _resolve_pose(world, ref.name, visiting)
+        if ref.position is not None:
+            offset = np.asarray(props.get("offset", np.zeros(3)), dtype=float)
+            o.position = ref.position + ref.rotation @ offset
+            o.rotation = ref.rotation.copy()
+            if "orientation" in props:
+                o.rotation = ref.rotation @ rpy_matrix(np.asarray(props["orientation"]))
