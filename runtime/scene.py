@@ -94,7 +94,7 @@ def _hole_box(spec: mujoco.MjSpec, world: WorldInstance, name: str) -> np.ndarra
     body.name = name
     body.pos = list(o.position)
     body.quat = list(_quat(o.rotation))
-    sx, sy, sz = size / 2
+    sx, sy, _sz = size / 2
     ring = max(0.010, radius)  # radial thickness of the ring of wall segments
     # The frame's opening must lie between the hole and the ring's outer edge, and its corners
     # inside the ring's outer circle: radius < a <= (radius + ring) / sqrt(2).

@@ -108,19 +108,11 @@ def _draw(p: Perturbation, rng: np.random.Generator) -> float:
 
 def _apply(props: dict[str, object], p: Perturbation, x: float) -> float:
     """Applies one perturbation; returns the value used (the noise for `add`)."""
-    current = props[p.property] if p.property in props else 0.0
-    if p.component is None:
-        nominal = float(current)  # type: ignore[arg-type]
-    else:
-        nominal = float(np.asarray(current)[p.component])
-    if p.mode == "add":
-        if p.clip_low is not None and p.clip_high is not None:
-            x = float(np.clip(x, p.clip_low, p.clip_high))
-        value = nominal + x
-    else:
-        if p.clip_low is not None and p.clip_high is not None:
-            x = float(np.clip(x, p.clip_low, p.clip_high))
-        value = x
+    current = props.get(p.property, 0.0)
+    nominal = float(np.asarray(current, dtype=float).reshape(-1)[p.component or 0])
+    if p.clip_low is not None and p.clip_high is not None:
+        x = float(np.clip(x, p.clip_low, p.clip_high))
+    value = nominal + x if p.mode == "add" else x
     if p.component is None:
         props[p.property] = value
     else:
