@@ -29,7 +29,7 @@ from skilang.model import TaskModel
 
 HOLE_SEGMENTS = 20
 DEFAULT_TABLE_Z = 0.20
-PUSHER_SIZE = (0.010, 0.040, 0.015)  # half sizes (m): thin along x, wide along y, 30 mm tall
+PUSHER_SIZE = (0.040, 0.010, 0.015)  # half sizes (m), flange frame: 80 mm wide, 20 mm thick
 CONTACT = {
     "condim": 4,
     "friction": [0.5, 0.005, 0.0001],

@@ -127,6 +127,18 @@ def world_seed(seed: int, index: int) -> int:
     return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
 
 
+def nominal_world(task: TaskModel, like: WorldInstance | None = None) -> WorldInstance:
+    """The world as the world model states it (no noise): what the robot believes. With
+    `like`, it has the same start configurations as that sampled world."""
+    world = _build(task, like.seed if like else 0, like.index if like else 0, None, "known")
+    if like is not None:
+        for target, pick in like.starts.items():
+            obj, prop = target.split(".", 1)
+            world.objects[obj].props[prop] = pick
+        world.starts = dict(like.starts)
+    return world
+
+
 def sample_world(
     task: TaskModel, seed: int, index: int, starts: StartSet = "known"
 ) -> WorldInstance:
@@ -136,6 +148,12 @@ def sample_world(
     unknown: held out for evaluation; all: both).
     """
     rng = np.random.default_rng(world_seed(seed, index))
+    return _build(task, seed, index, rng, starts)
+
+
+def _build(
+    task: TaskModel, seed: int, index: int, rng: np.random.Generator | None, starts: StartSet
+) -> WorldInstance:
     objects: dict[str, WorldObjectState] = {}
     for o in task.objects:
         props: dict[str, object] = {}
@@ -147,9 +165,11 @@ def sample_world(
         props.update({k: _raw(v) for k, v in o.properties.items()})
         objects[o.name] = WorldObjectState(name=o.name, type=o.type, props=props)
     samples: dict[str, float] = {}
+    chosen: dict[str, str] = {}
+    if rng is None:  # the nominal world
+        return _resolved(WorldInstance(index, seed, objects, chosen, samples))
     for p in task.randomization.perturbations:
         samples[p.target] = _apply(objects[p.object].props, p, _draw(p, rng))
-    chosen: dict[str, str] = {}
     for s in task.randomization.starts:
         pool = {"known": s.known, "unknown": s.unknown or s.known, "all": s.known + s.unknown}[
             starts
@@ -157,8 +177,11 @@ def sample_world(
         pick = pool[int(rng.integers(len(pool)))]
         chosen[s.target] = pick
         objects[s.object].props[s.property] = pick
-    world = WorldInstance(index=index, seed=seed, objects=objects, starts=chosen, samples=samples)
-    for name in objects:
+    return _resolved(WorldInstance(index, seed, objects, chosen, samples))
+
+
+def _resolved(world: WorldInstance) -> WorldInstance:
+    for name in world.objects:
         _resolve_pose(world, name, set())
     return world
 

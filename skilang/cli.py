@@ -12,8 +12,10 @@ from collections.abc import Sequence
 
 from skilang import __version__
 
+BUILTIN_COMMANDS = ("check", "compile")
 
-def _parser() -> argparse.ArgumentParser:
+
+def _parser(plugins: bool = True) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="skilang",
         description="Declare contact-rich robot tasks: check them, plan them, build behaviour "
@@ -71,7 +73,22 @@ def _parser() -> argparse.ArgumentParser:
         help="summary and diagnostics as text (default) or JSON on stdout",
     )
     k.set_defaults(func=_cmd_compile)
+    if plugins:
+        _register_plugins(sub)
     return p
+
+
+def _register_plugins(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Commands of other installed packages (the runtime's `run`, ...), from the entry-point
+    group `skilang.commands`: each value is a function that adds its sub-parser. The compiler
+    itself never imports them."""
+    from importlib.metadata import entry_points
+
+    for ep in sorted(entry_points(group="skilang.commands"), key=lambda e: e.name):
+        try:
+            ep.load()(sub)
+        except ImportError as exc:  # a broken plugin must not take the compiler down
+            print(f"warning: command '{ep.name}' is unavailable: {exc}", file=sys.stderr)
 
 
 def _print_diagnostics(result_diags: list, sources: object, fmt: str) -> None:
@@ -182,7 +199,11 @@ def _cmd_compile(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = _parser()
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    # The built-in commands do not need the plugins' parsers (looking them up costs ~20 ms).
+    command = next((a for a in args_list if not a.startswith("-")), None)
+    parser = _parser(plugins=command not in BUILTIN_COMMANDS)
+    argv = args_list
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))

@@ -150,7 +150,10 @@ def test_spec_binds_learnable_parameters_to_blackboard_keys(peg_in_hole: TaskMod
         "radius": "peg_insertion.radius",
         "path_velocity": "peg_insertion.path_velocity",
     }
-    assert run.fixed == {"path_distance": pytest.approx(0.003)}
+    assert run.fixed == {
+        "path_distance": pytest.approx(0.003),
+        "insertion_depth": pytest.approx(0.02),
+    }
 
 
 @pytest.mark.parametrize(
@@ -247,12 +250,12 @@ class MissesSkill(TwoTickSkill):
         return False
 
 
-def test_implementation_mode_needs_a_registered_implementation(peg_in_hole: TaskModel) -> None:
-    spec = build_tree(peg_in_hole, peg_in_hole_plan())
-    registry.register("go_to_linear", TwoTickSkill)
-    with pytest.raises(registry.MissingImplementation, match="'peg_insertion'") as error:
-        build_pytrees(spec, peg_in_hole)
-    assert error.value.skill == "peg_insertion"
+def test_implementation_mode_needs_a_registered_implementation(peg_sorting: TaskModel) -> None:
+    spec = build_tree(peg_sorting, _plan(*peg_sorting_steps()))
+    assert not registry.has_implementation("pick")  # planning-only in the standard library
+    with pytest.raises(registry.MissingImplementation, match="'pick'") as error:
+        build_pytrees(spec, peg_sorting)
+    assert error.value.skill == "pick"
     assert registry.GROUP in str(error.value)
 
 
@@ -272,6 +275,7 @@ def test_registered_implementations_run_and_observe(peg_in_hole: TaskModel) -> N
         "radius": 0.0,
         "path_velocity": 0.0,
         "path_distance": pytest.approx(0.003),
+        "insertion_depth": pytest.approx(0.02),
     }
     assert [c.text() for c in insertion.observed] == [
         "inserted(peg, box)",
@@ -294,7 +298,7 @@ def test_a_postcondition_observed_false_fails_before_the_effects(peg_in_hole: Ta
 
 
 def test_installed_entry_points_are_found_without_importing(
-    peg_in_hole: TaskModel, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    peg_sorting: TaskModel, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     module = "skilang_bt_testpkg"
     (tmp_path / f"{module}.py").write_text(
@@ -306,19 +310,19 @@ def test_installed_entry_points_are_found_without_importing(
     (dist / "METADATA").write_text(
         "Metadata-Version: 2.1\nName: skilang-bt-testpkg\nVersion: 0.1\n"
     )
-    (dist / "entry_points.txt").write_text(f"[skilang.skills]\ngo_to_linear = {module}:Move\n")
+    (dist / "entry_points.txt").write_text(f"[skilang.skills]\npick = {module}:Move\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.delitem(sys.modules, module, raising=False)
     registry.refresh()
-    assert registry.has_implementation("go_to_linear")
-    assert not registry.has_implementation("peg_insertion")
-    assert registry.registered() == {"go_to_linear": f"{module}:Move"}
+    assert registry.has_implementation("pick")
+    assert not registry.has_implementation("place")
+    assert registry.registered()["pick"] == f"{module}:Move"
     assert module not in sys.modules
-    cls = registry.implementation("go_to_linear")
+    cls = registry.implementation("pick")
     assert cls.__name__ == "Move" and module in sys.modules
-    spec = build_tree(peg_in_hole, _plan(_go("home", "above_box")))
-    tree = build_pytrees(spec, peg_in_hole)
-    assert isinstance(_node(tree, "step1_run"), cls)
+    steps = peg_sorting_steps()[:2]
+    tree = build_pytrees(build_tree(peg_sorting, _plan(*steps)), peg_sorting, "implementations")
+    assert isinstance(_node(tree, "step2_run"), cls)
     monkeypatch.delitem(sys.modules, module)
 
 

@@ -1,0 +1,1 @@
+"""The runtime: simulated robot, scenes, controller, skills execution, episodes."""

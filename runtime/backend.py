@@ -1,0 +1,179 @@
+"""The execution backend the skills drive: the simulated robot behind the behaviour tree.
+
+Skills (py_trees behaviours, stdlib_skills) read the simulated state and set the controller's
+command: a reference pose (m, world frame; the tool points down), translational and
+rotational stiffness (N/m, Nm/rad, per world axis), a feed-forward wrench (N, Nm, world frame),
+and optionally a motion generator that moves the reference every control step and an overlay
+(the spiral search) added to it. The episode loop calls `control_step` every control period.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from runtime.robot import NQ, RobotModel, RobotState
+from runtime.scene import Scene
+from runtime.world import WorldInstance, nominal_world
+from skilang.model import TaskModel
+
+DEFAULT_STIFFNESS = np.array([500.0, 500.0, 500.0])  # N/m
+DEFAULT_ROT_STIFFNESS = np.array([50.0, 50.0, 50.0])  # Nm/rad
+
+
+class Motion(Protocol):
+    def step(self, dt: float) -> np.ndarray: ...
+
+
+@dataclass
+class Command:
+    """What the controller tracks. `reference` and `rotation`: the tool's set point; `motion`,
+    when set, moves `reference` each control step; `overlay` adds an offset to it."""
+
+    reference: np.ndarray
+    rotation: np.ndarray
+    stiffness: np.ndarray = field(default_factory=lambda: DEFAULT_STIFFNESS.copy())
+    rot_stiffness: np.ndarray = field(default_factory=lambda: DEFAULT_ROT_STIFFNESS.copy())
+    wrench: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    motion: Motion | None = None
+    overlay: Motion | None = None
+    offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def effective_reference(self) -> np.ndarray:
+        return self.reference + self.offset
+
+
+class Controller(Protocol):
+    """The control law: joint torques (Nm) for a state and a command."""
+
+    def torques(self, state: RobotState, command: Command, dt: float) -> np.ndarray: ...
+
+    @property
+    def last_wrench(self) -> np.ndarray: ...
+
+
+class SimulationBackend:
+    """The simulated robot and world of one episode."""
+
+    def __init__(
+        self,
+        task: TaskModel,
+        world: WorldInstance,
+        scene: Scene,
+        robot: RobotModel,
+        controller: Controller,
+        control_dt: float = 0.002,
+    ) -> None:
+        self.task = task
+        self.world = world
+        self.scene = scene
+        self.model = scene.model
+        self.data = scene.data
+        self.robot = robot
+        self.controller = controller
+        self.control_dt = control_dt
+        self.time = 0.0
+        self.state = robot.state(self.data.qpos[:NQ].copy(), self.data.qvel[:NQ].copy())
+        self.command = Command(
+            reference=self.state.position.copy(), rotation=self.state.rotation.copy()
+        )
+        self.tau = np.zeros(NQ)
+        self._tool_geom = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "tool")
+        self._force6 = np.zeros(6)
+        #: What the robot believes: the world model without the randomisation's noise.
+        self.belief = nominal_world(task, world)
+
+    # ---- what skills read --------------------------------------------------------------
+    def tool_position(self) -> np.ndarray:
+        """The tool tip (m, world)."""
+        return self.state.position
+
+    def tool_velocity(self) -> np.ndarray:
+        """The tool tip's linear velocity (m/s, world)."""
+        return self.state.jac[:3] @ self.state.dq
+
+    def object_position(self, name: str) -> np.ndarray:
+        """World position (m) of a world object: a simulated body's, else its world-model pose."""
+        body = self.scene.free_bodies.get(name)
+        if body is not None:
+            return self.data.xpos[body].copy()
+        o = self.world.obj(name)
+        if o.position is None:
+            raise KeyError(f"object '{name}' has no position")
+        return o.position.copy()
+
+    def believed_position(self, name: str) -> np.ndarray:
+        """Where the world model says an object is (m, world): the skills aim here; the
+        simulated world differs by the randomisation's noise."""
+        o = self.belief.obj(name)
+        if o.position is None:
+            raise KeyError(f"object '{name}' has no position in the world model")
+        return o.position.copy()
+
+    def object_yaw(self, name: str) -> float:
+        """Rotation of a simulated body about the world z axis (rad)."""
+        body = self.scene.free_bodies[name]
+        m = self.data.xmat[body].reshape(3, 3)
+        return float(np.arctan2(m[1, 0], m[0, 0]))
+
+    def body_com(self, name: str) -> np.ndarray:
+        return self.data.xipos[self.scene.free_bodies[name]].copy()
+
+    # ---- what skills command -------------------------------------------------------------
+    def hold(self) -> None:
+        """Stay where the reference is now."""
+        self.command.motion = None
+        self.command.reference = self.command.effective_reference()
+        self.command.offset = np.zeros(3)
+        self.command.overlay = None
+
+    def set_motion(self, motion: Motion | None, overlay: Motion | None = None) -> None:
+        self.command.motion = motion
+        self.command.overlay = overlay
+        if overlay is None:
+            self.command.offset = np.zeros(3)
+
+    def set_compliance(
+        self,
+        stiffness: np.ndarray | None = None,
+        rot_stiffness: np.ndarray | None = None,
+        wrench: np.ndarray | None = None,
+    ) -> None:
+        if stiffness is not None:
+            self.command.stiffness = np.asarray(stiffness, dtype=float)
+        if rot_stiffness is not None:
+            self.command.rot_stiffness = np.asarray(rot_stiffness, dtype=float)
+        if wrench is not None:
+            self.command.wrench = np.asarray(wrench, dtype=float)
+
+    # ---- the loop's side ---------------------------------------------------------------
+    def control_step(self) -> None:
+        """One control period: advance the motion, read the state, compute the torques."""
+        dt = self.control_dt
+        cmd = self.command
+        if cmd.motion is not None:
+            cmd.reference = cmd.motion.step(dt)
+        if cmd.overlay is not None:
+            cmd.offset = cmd.overlay.step(dt)
+        self.state = self.robot.state(self.data.qpos[:NQ], self.data.qvel[:NQ])
+        self.tau = self.controller.torques(self.state, cmd, dt)
+        self.data.ctrl[:NQ] = self.tau
+
+    def contact_force(self) -> np.ndarray:
+        """Total contact force (N, world) that the world exerts on the tool geom."""
+        total = np.zeros(3)
+        tool = self._tool_geom
+        if tool < 0:
+            return total
+        f = self._force6
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            if tool in (c.geom1, c.geom2):
+                mujoco.mj_contactForce(self.model, self.data, i, f)
+                frame = c.frame.reshape(3, 3)
+                world = frame.T @ f[:3]
+                total += world if c.geom2 == tool else -world
+        return total

@@ -1,0 +1,104 @@
+"""`skilang run`: compile a task and execute its behaviour tree in simulated worlds.
+
+Registered with the `skilang` command line through the `skilang.commands` entry-point group,
+so the compiler never imports the runtime. This module stays light: the simulator is imported
+only when the command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+
+_VALUE = re.compile(r"^\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*(\S*)\s*$")
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    r = sub.add_parser(
+        "run",
+        help="run a task's behaviour tree in simulated, randomised worlds",
+        description="Compile FILE, sample N randomised worlds from the seed, run the behaviour "
+        "tree in each (MuJoCo, iiwa 14, Cartesian impedance control) and report per world the "
+        "outcome, duration and key metrics, and the success rate.",
+    )
+    r.add_argument("file", metavar="FILE")
+    r.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SKILL.PARAM=VALUE",
+        help="set a learnable parameter, e.g. peg_insertion.radius=12mm (repeatable; "
+        "a value without a unit is in SI units)",
+    )
+    r.add_argument("--seed", type=int, default=0, help="seed of the worlds (default 0)")
+    r.add_argument("--worlds", type=int, default=1, metavar="N", help="worlds to run")
+    r.add_argument(
+        "--starts",
+        choices=("known", "unknown", "all"),
+        default="known",
+        help="which start configurations to draw from (default: known)",
+    )
+    r.add_argument(
+        "--episode",
+        type=float,
+        default=None,
+        metavar="S",
+        help="episode length in s (default: the task's learn block, else 10)",
+    )
+    r.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    r.add_argument(
+        "--video",
+        metavar="PATH",
+        default=None,
+        help="render the first world to an MP4 file (offscreen; see docs/runtime.md)",
+    )
+    r.set_defaults(func=_cmd_run)
+
+
+def parse_setting(text: str) -> tuple[str, float, str | None]:
+    """`skill.param=VALUE[unit]` -> (qualified name, number, unit text or None)."""
+    if "=" not in text:
+        raise ValueError(f"--set {text!r}: expected SKILL.PARAM=VALUE")
+    name, value = text.split("=", 1)
+    m = _VALUE.match(value)
+    if "." not in name or m is None:
+        raise ValueError(
+            f"--set {text!r}: expected SKILL.PARAM=VALUE, e.g. peg_insertion.force=-3N"
+        )
+    return name.strip(), float(m.group(1)), m.group(2) or None
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from runtime.runner import RunError, run_task
+
+    try:
+        report = run_task(
+            args.file,
+            settings=[parse_setting(s) for s in args.set],
+            seed=args.seed,
+            worlds=args.worlds,
+            starts=args.starts,
+            episode_s=args.episode,
+            video=args.video,
+            progress=None if args.json else sys.stderr,
+        )
+    except (ValueError, RunError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    if report is None:
+        return 1
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        for w in report["worlds"]:
+            print(
+                f"  world {w['index']:>3}  {w['status']:<8} {w['duration_s']:6.2f} s  "
+                f"start {w['start'] or '-':<7} {w['summary']}"
+            )
+        print(
+            f"success rate: {report['success_rate'] * 100:.0f} % "
+            f"({report['successes']}/{len(report['worlds'])})"
+        )
+    return 0

@@ -1,0 +1,81 @@
+"""Per-step quantities shared by every task and limit of the QP, computed once per step.
+
+Notation (all world frame, units SI): M (7x7, kg m^2) joint-space inertia incl. armature,
+M = L L^T its Cholesky factor; J (6x7) the tool Jacobian (LOCAL_WORLD_ALIGNED, linear rows
+first); B = L^-1 J^T (7x6) so that Lambda^-1 = J M^-1 J^T = B^T B; B = Q R its thin QR
+factorisation (Q 7x6 orthonormal, R 6x6 upper triangular); G = L Q (7x6). Then
+
+    J^T Lambda J = L B (B^T B)^-1 B^T L^T = L Q Q^T L^T = G G^T,
+
+the task part of the inertia (M - G G^T is its dynamically consistent nullspace part), computed
+without ever inverting Lambda^-1: G G^T <= M stays bounded near singularities, where Lambda
+itself blows up.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import lapack
+
+from runtime.robot import NQ, RobotState
+
+
+class ControlContext:
+    """Shared, preallocated per-step data (see module docstring for the notation).
+
+    Attributes after `update()`: `state`, `dt` (s, the control period), `tau_prev` (7,) Nm or
+    None (the previous command), `h` (7,) Nm = bias + joint-damping compensation (so the
+    commanded torque is tau = M ddq + h), `chol` (L), `b_mat` (B), `q_mat` (Q), `r_mat` (R),
+    `g_mat` (G).
+    """
+
+    def __init__(self, joint_damping: np.ndarray) -> None:
+        self.joint_damping = np.asarray(joint_damping, dtype=float).copy()
+        self.state: RobotState | None = None
+        self.dt = 0.0
+        self.tau_prev: np.ndarray | None = None
+        self.h = np.zeros(NQ)
+        self.chol = np.zeros((NQ, NQ))
+        self.b_mat = np.zeros((NQ, 6))
+        self.q_mat = np.zeros((NQ, 6))
+        self.r_mat = np.zeros((6, 6))
+        self.g_mat = np.zeros((NQ, 6))
+
+    def update(self, state: RobotState, dt: float, tau_prev: np.ndarray | None) -> None:
+        """Factorise M and the task inertia for `state`; `dt` in s, `tau_prev` in Nm."""
+        self.state = state
+        self.dt = dt
+        self.tau_prev = tau_prev
+        np.multiply(self.joint_damping, state.dq, out=self.h)
+        self.h += state.bias
+        chol, info = lapack.dpotrf(state.mass, lower=1, clean=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"mass matrix not positive definite (dpotrf info {info})")
+        self.chol = chol
+        b_mat, info = lapack.dtrtrs(chol, state.jac.T, lower=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"triangular solve failed (dtrtrs info {info})")
+        self.b_mat = b_mat
+        qr, tau, _, info = lapack.dgeqrf(b_mat)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"QR failed (dgeqrf info {info})")
+        self.r_mat = np.triu(qr[:6])
+        q_mat, _, info = lapack.dorgqr(qr, tau)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"QR failed (dorgqr info {info})")
+        self.q_mat = q_mat
+        np.matmul(chol, q_mat, out=self.g_mat)
+
+    def solve_mass(self, rhs: np.ndarray) -> np.ndarray:
+        """M^-1 rhs (rhs (7,) or (7, k))."""
+        x, info = lapack.dpotrs(self.chol, rhs, lower=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"dpotrs info {info}")
+        return x
+
+    def solve_chol(self, rhs: np.ndarray) -> np.ndarray:
+        """L^-1 rhs."""
+        x, info = lapack.dtrtrs(self.chol, rhs, lower=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"dtrtrs info {info}")
+        return x

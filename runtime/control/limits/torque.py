@@ -1,0 +1,32 @@
+"""Actuator torque limits: -tau_max <= M ddq + h <= tau_max (Nm)."""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from runtime.control.context import ControlContext
+from runtime.control.limits.limit import Limit
+from runtime.control.problem import RowSpace
+from runtime.robot import NQ, TORQUE_LIMITS
+
+
+class TorqueLimit(Limit):
+    """Rows -tau_max - h <= M ddq <= tau_max - h, h = bias + damping compensation (Nm).
+
+    Never relaxed (priority 0): the actuators saturate there anyway.
+    """
+
+    name = "torque"
+    space = RowSpace.TORQUE
+    priority = 0
+
+    def __init__(self, limits: npt.ArrayLike = TORQUE_LIMITS) -> None:
+        super().__init__()
+        self.limits = np.broadcast_to(np.asarray(limits, dtype=float), (NQ,)).copy()
+        if np.any(self.limits <= 0.0):
+            raise ValueError("torque limits must be > 0")
+
+    def compute_bounds(self, ctx: ControlContext) -> None:
+        np.subtract(-self.limits, ctx.h, out=self.lower)
+        np.subtract(self.limits, ctx.h, out=self.upper)

@@ -1,0 +1,104 @@
+"""The QP every step solves: data container shared by tasks (cost) and limits (rows).
+
+Decision variable: x = ddq, the 7 joint accelerations (rad/s^2). The QP is
+
+    minimise    1/2 x^T P x + q^T x
+    subject to  torque_lower <= M x <= torque_upper     (Nm; rows in "torque space")
+                accel_lower  <=   x <= accel_upper      (rad/s^2; rows in "acceleration space")
+
+so A = [M; I] (14 x 7) with a fixed sparsity pattern. Every limit bounds one of these two
+linear maps of x, and limits on the same map are intersected row by row instead of stacking
+duplicate rows: duplicate rows that are active together make the KKT system OSQP's polishing
+solves singular. Tasks add to P and q; limits intersect their bounds into the row blocks.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import numpy as np
+from scipy.linalg import lapack
+
+from runtime.robot import NQ
+
+
+class RowSpace(enum.Enum):
+    """Which linear map of ddq a limit bounds."""
+
+    #: rows M ddq (Nm): the joint torque left once the bias h = Coriolis + gravity (+ joint
+    #: damping compensation) is paid, tau = M ddq + h.
+    TORQUE = "torque"
+    #: rows ddq (rad/s^2).
+    ACCELERATION = "acceleration"
+
+
+class QPProblem:
+    """Preallocated QP data (see module docstring). `mass` is the current M (the torque rows)."""
+
+    n = NQ
+
+    def __init__(self) -> None:
+        self.P = np.zeros((NQ, NQ))
+        self.q = np.zeros(NQ)
+        self.mass = np.eye(NQ)
+        self.torque_lower = np.full(NQ, -np.inf)
+        self.torque_upper = np.full(NQ, np.inf)
+        self.accel_lower = np.full(NQ, -np.inf)
+        self.accel_upper = np.full(NQ, np.inf)
+        self._buf = np.zeros(NQ)
+
+    def reset(self, mass: np.ndarray) -> None:
+        """Zero the cost and open every row; `mass` (7x7) defines the torque rows."""
+        self.P.fill(0.0)
+        self.q.fill(0.0)
+        self.mass = mass
+        self.reset_bounds()
+
+    def reset_bounds(self) -> None:
+        self.torque_lower.fill(-np.inf)
+        self.torque_upper.fill(np.inf)
+        self.accel_lower.fill(-np.inf)
+        self.accel_upper.fill(np.inf)
+
+    def bounds(self, space: RowSpace) -> tuple[np.ndarray, np.ndarray]:
+        if space is RowSpace.TORQUE:
+            return self.torque_lower, self.torque_upper
+        return self.accel_lower, self.accel_upper
+
+    def intersect(self, space: RowSpace, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Tighten the rows of `space` to [max(l, lower), min(u, upper)]."""
+        lo, hi = self.bounds(space)
+        np.maximum(lo, lower, out=lo)
+        np.minimum(hi, upper, out=hi)
+
+    def consistent(self) -> bool:
+        """False when some row has lower > upper (the intersection is empty: infeasible)."""
+        return bool(
+            (self.torque_lower <= self.torque_upper).all()
+            and (self.accel_lower <= self.accel_upper).all()
+        )
+
+    def satisfies(self, x: np.ndarray) -> bool:
+        """Whether x meets every row exactly (no tolerance)."""
+        if not ((x >= self.accel_lower).all() and (x <= self.accel_upper).all()):
+            return False
+        mx = np.matmul(self.mass, x, out=self._buf)
+        return bool((mx >= self.torque_lower).all() and (mx <= self.torque_upper).all())
+
+    def unconstrained_solution(self) -> np.ndarray:
+        """argmin 1/2 x^T P x + q^T x = -P^-1 q (P must be positive definite)."""
+        c, info = lapack.dpotrf(self.P, lower=1, clean=0)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"QP Hessian not positive definite (dpotrf info {info})")
+        x, info = lapack.dpotrs(c, self.q, lower=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"dpotrs info {info}")
+        x *= -1.0
+        return x
+
+    def dense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(P, q, A, l, u) as dense copies, A = [M; I] (for checks and the reference solver)."""
+        a = np.vstack([self.mass, np.eye(NQ)])
+        lo = np.concatenate([self.torque_lower, self.accel_lower])
+        hi = np.concatenate([self.torque_upper, self.accel_upper])
+        return self.P.copy(), self.q.copy(), a, lo, hi

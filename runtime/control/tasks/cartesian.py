@@ -1,0 +1,65 @@
+"""The Cartesian impedance task: realise the impedance wrench F through the task inertia.
+
+Cost (x = ddq):
+
+    1/2 || J x + dJ dq - a_des ||^2_Lambda,   a_des = Lambda^-1 F + dJ dq,
+    Lambda = (J M^-1 J^T)^-1 (operational-space inertia, world frame, at the tool point),
+
+i.e. the task acceleration the arm would have under tau = J^T F + bias. Expanding, with
+Lambda^-1 F = J M^-1 J^T F, the dJ dq terms cancel and the cost is (up to a constant)
+
+    1/2 x^T (J^T Lambda J) x - (J^T F)^T x = 1/2 x^T G G^T x - (J^T F)^T x,
+
+where G G^T = J^T Lambda J is computed from a QR factorisation (see `context.py`), so Lambda
+is never formed. Its minimisers are exactly the x with J x = Lambda^-1 F; the posture task picks
+one of them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from runtime.control.context import ControlContext
+from runtime.control.impedance import ImpedanceTarget, impedance_wrench
+from runtime.control.problem import QPProblem
+from runtime.control.tasks.task import Task
+
+
+class CartesianImpedanceTask(Task):
+    """Weighted task-acceleration cost realising F = K e - D xdot + F_ff (world, N and Nm).
+
+    `weight` (dimensionless) scales the whole term. After `add_cost`, `wrench` (6,) holds the
+    commanded wrench F of this step.
+    """
+
+    name = "cartesian"
+
+    def __init__(self, weight: float = 1.0) -> None:
+        if weight <= 0.0:
+            raise ValueError("weight must be > 0")
+        self.weight = float(weight)
+        self.target: ImpedanceTarget | None = None
+        self.wrench = np.zeros(6)
+        self._jtf = np.zeros(7)
+        self._ggt = np.zeros((7, 7))
+
+    def set_target(self, target: ImpedanceTarget) -> None:
+        self.target = target
+
+    def add_cost(self, ctx: ControlContext, qp: QPProblem) -> None:
+        if self.target is None or ctx.state is None:
+            raise RuntimeError("CartesianImpedanceTask needs a target and a state")
+        impedance_wrench(ctx.state, self.target, out=self.wrench)
+        np.matmul(ctx.g_mat, ctx.g_mat.T, out=self._ggt)
+        np.matmul(ctx.state.jac.T, self.wrench, out=self._jtf)
+        if self.weight != 1.0:
+            self._ggt *= self.weight
+            self._jtf *= self.weight
+        qp.P += self._ggt
+        qp.q -= self._jtf
+
+    def desired_acceleration(self, ctx: ControlContext) -> np.ndarray:
+        """a_des = Lambda^-1 F + dJ dq (6,): m/s^2 and rad/s^2, world frame (for diagnostics)."""
+        if ctx.state is None:
+            raise RuntimeError("no state")
+        return ctx.b_mat.T @ (ctx.b_mat @ self.wrench) + ctx.state.djac_dq

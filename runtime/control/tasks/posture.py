@@ -1,0 +1,60 @@
+"""Nullspace posture task: pull toward a rest posture without disturbing the Cartesian task.
+
+With u = M^-1 tau_ns, tau_ns = K_ns (q_rest - q) - D_ns dq (Nm), the cost is
+
+    w/2 (x - u)^T (M - J^T Lambda J) (x - u)
+
+(the M-norm of the acceleration error restricted to the task's dynamically consistent
+nullspace; M - J^T Lambda J = L (I - Q Q^T) L^T is positive semidefinite). Linear term:
+-w (M - G G^T) u = -w (tau_ns - G Q^T L^-1 tau_ns) = -w N^T tau_ns with the dynamically
+consistent projector N^T = I - J^T Lambda J M^-1. Together with the Cartesian term the
+unconstrained optimum is exactly x = M^-1 (J^T F + N^T tau_ns) for any w > 0 (see README):
+w only sets how the two trade off once a limit is active (small w: the task wins).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from runtime.control.context import ControlContext
+from runtime.control.impedance import ImpedanceTarget, nullspace_torque
+from runtime.control.problem import QPProblem
+from runtime.control.tasks.task import Task
+
+
+class PostureTask(Task):
+    """Nullspace posture cost with weight `weight` (dimensionless, > 0) relative to the task.
+
+    After `add_cost`, `torque` (7,) holds tau_ns (Nm, before projection).
+    """
+
+    name = "posture"
+
+    def __init__(self, weight: float = 1e-2) -> None:
+        if weight <= 0.0:
+            raise ValueError("weight must be > 0")
+        self.weight = float(weight)
+        self.target: ImpedanceTarget | None = None
+        self.torque = np.zeros(7)
+        self._h = np.zeros((7, 7))
+        self._c = np.zeros(7)
+
+    def set_target(self, target: ImpedanceTarget) -> None:
+        self.target = target
+
+    def add_cost(self, ctx: ControlContext, qp: QPProblem) -> None:
+        if self.target is None or ctx.state is None:
+            raise RuntimeError("PostureTask needs a target and a state")
+        w = self.weight
+        nullspace_torque(ctx.state, self.target, out=self.torque)
+        # H = w (M - G G^T)
+        np.matmul(ctx.g_mat, ctx.g_mat.T, out=self._h)
+        np.subtract(ctx.state.mass, self._h, out=self._h)
+        self._h *= w
+        qp.P += self._h
+        # c = -w (tau_ns - G Q^T L^-1 tau_ns)
+        s = ctx.solve_chol(self.torque)
+        np.matmul(ctx.g_mat, ctx.q_mat.T @ s, out=self._c)
+        np.subtract(self._c, self.torque, out=self._c)
+        self._c *= w
+        qp.q += self._c
