@@ -61,6 +61,7 @@ class Trace:
     reference: np.ndarray  # (n, 3) m
     wrench: np.ndarray  # (n, 6) N, Nm: the controller's commanded task-space wrench
     contact: np.ndarray  # (n, 3) N: contact force on the tool
+    tau: np.ndarray  # (n, 7) Nm: the commanded joint torques
     objects: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (n, 3) m
 
     def trim(self, n: int) -> Trace:
@@ -70,6 +71,7 @@ class Trace:
             self.reference[:n],
             self.wrench[:n],
             self.contact[:n],
+            self.tau[:n],
             {k: v[:n] for k, v in self.objects.items()},
         )
 
@@ -99,7 +101,10 @@ def run_episode(
     horizon_s: float = 10.0,
     rates: Rates = Rates(),
     arm: str = "arm",
+    on_step: Callable[[mujoco.MjModel, mujoco.MjData, int], None] | None = None,
 ) -> EpisodeResult:
+    """Runs the tree in `world` until it finishes or `horizon_s` (s) of simulated time pass.
+    `on_step(model, data, n)` is called after every control step (rendering uses it)."""
     wall0 = time.perf_counter()
     scene = build_scene(task, world, arm)
     model, data = scene.model, scene.data
@@ -126,6 +131,7 @@ def run_episode(
         reference=np.empty((n_control, 3)),
         wrench=np.empty((n_control, 6)),
         contact=np.empty((n_control, 3)),
+        tau=np.empty((n_control, NQ)),
         objects={name: np.empty((n_control, 3)) for name in scene.free_bodies},
     )
     free = list(scene.free_bodies.items())
@@ -151,8 +157,11 @@ def run_episode(
         trace.reference[n] = backend.command.effective_reference()
         trace.wrench[n] = controller.last_wrench
         trace.contact[n] = backend.contact_force()
+        trace.tau[n] = backend.tau
         for name, body in free:
             trace.objects[name][n] = data.xpos[body]
+        if on_step is not None:
+            on_step(model, data, n)
         if not np.isfinite(data.qacc[0]) or any(data.warning[w].number for w in _WARNINGS):
             status, message = "unstable", "the simulation became unstable (NaN or bad state)"
             duration = backend.time

@@ -47,7 +47,7 @@ def resolve_settings(
 
 
 def controller_factory():  # type: ignore[no-untyped-def]
-    from runtime.control.adapter import make_controller
+    from runtime.control_adapter import make_controller
 
     return make_controller
 

@@ -463,7 +463,7 @@ def test_text_shows_learnable_parameters_and_reactive_composites(peg_in_hole: Ta
     assert "[o] choose [selector, reactive]" in text
     assert "{o} fallback [selector Ⓜ]" in text
     assert "/_/ both [parallel, success_on_all]" in text
-    assert "force={peg_insertion.force} (learnable, default 0 N)" in text
+    assert "force={peg_insertion.force} (learnable, default -5 N)" in text
 
 
 def test_compile_path_does_not_import_py_trees() -> None:

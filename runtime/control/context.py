@@ -25,8 +25,8 @@ class ControlContext:
 
     Attributes after `update()`: `state`, `dt` (s, the control period), `tau_prev` (7,) Nm or
     None (the previous command), `h` (7,) Nm = bias + joint-damping compensation (so the
-    commanded torque is tau = M ddq + h), `chol` (L), `b_mat` (B), `q_mat` (Q), `r_mat` (R),
-    `g_mat` (G).
+    commanded torque is tau = M ddq + h), `chol` (L), `b_mat` (B), `q_mat` (Q), `g_mat` (G),
+    `task_inertia` (G G^T = J^T Lambda J, 7x7); `r_mat` (R) on demand.
     """
 
     def __init__(self, joint_damping: np.ndarray) -> None:
@@ -38,8 +38,9 @@ class ControlContext:
         self.chol = np.zeros((NQ, NQ))
         self.b_mat = np.zeros((NQ, 6))
         self.q_mat = np.zeros((NQ, 6))
-        self.r_mat = np.zeros((6, 6))
         self.g_mat = np.zeros((NQ, 6))
+        self.task_inertia = np.zeros((NQ, NQ))
+        self._qr = np.zeros((NQ, 6))
 
     def update(self, state: RobotState, dt: float, tau_prev: np.ndarray | None) -> None:
         """Factorise M and the task inertia for `state`; `dt` in s, `tau_prev` in Nm."""
@@ -59,12 +60,18 @@ class ControlContext:
         qr, tau, _, info = lapack.dgeqrf(b_mat)
         if info != 0:
             raise np.linalg.LinAlgError(f"QR failed (dgeqrf info {info})")
-        self.r_mat = np.triu(qr[:6])
+        self._qr = qr
         q_mat, _, info = lapack.dorgqr(qr, tau)
         if info != 0:
             raise np.linalg.LinAlgError(f"QR failed (dorgqr info {info})")
         self.q_mat = q_mat
         np.matmul(chol, q_mat, out=self.g_mat)
+        np.matmul(self.g_mat, self.g_mat.T, out=self.task_inertia)
+
+    @property
+    def r_mat(self) -> np.ndarray:
+        """R (6x6) of B = Q R; R^T R = Lambda^-1."""
+        return np.triu(self._qr[:6])
 
     def solve_mass(self, rhs: np.ndarray) -> np.ndarray:
         """M^-1 rhs (rhs (7,) or (7, k))."""

@@ -137,13 +137,19 @@ class ImpedanceTarget:
         out[3:] = self.rotational_stiffness
         return out
 
-    def damping(self, out: np.ndarray | None = None) -> np.ndarray:
-        """D as a 6-vector: (N s/m) x 3 then (Nm s/rad) x 3, D_i = max(zeta 2 sqrt(K_i), floor)."""
-        out = self.stiffness(out)
-        np.sqrt(out, out=out)
+    def damping(
+        self, out: np.ndarray | None = None, stiffness: np.ndarray | None = None
+    ) -> np.ndarray:
+        """D as a 6-vector: (N s/m) x 3 then (Nm s/rad) x 3, D_i = max(zeta 2 sqrt(K_i), floor).
+
+        `stiffness`: this target's K as returned by `stiffness()` (saves recomputing it).
+        """
+        k = self.stiffness() if stiffness is None else stiffness
+        out = np.sqrt(k, out=out)
         out *= 2.0 * self.damping_factor
         np.maximum(out[:3], self.translational_damping_floor, out=out[:3])
-        np.maximum(out[3:], self.rotational_damping_floor, out=out[3:])
+        if self.rotational_damping_floor > 0.0:
+            np.maximum(out[3:], self.rotational_damping_floor, out=out[3:])
         return out
 
 
@@ -161,12 +167,25 @@ def pose_error(
 
 
 def impedance_wrench(
-    state: RobotState, target: ImpedanceTarget, out: np.ndarray | None = None
+    state: RobotState,
+    target: ImpedanceTarget,
+    out: np.ndarray | None = None,
+    error_out: np.ndarray | None = None,
+    work: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
-    """Commanded wrench at the tool point, world frame: F = K e - D J dq + F_ff (N, Nm)."""
-    out = pose_error(state.position, state.rotation, target, out)
-    out *= target.stiffness()
-    out -= target.damping() * (state.jac @ state.dq)
+    """Commanded wrench at the tool point, world frame: F = K e - D J dq + F_ff (N, Nm).
+
+    `error_out` (6,), if given, receives the pose error e; `work`: three (6,) scratch arrays
+    (K, D, twist) to avoid allocations in a control loop.
+    """
+    k, d, twist = work if work is not None else (np.empty(6), np.empty(6), np.empty(6))
+    err = pose_error(state.position, state.rotation, target, error_out)
+    target.stiffness(out=k)
+    target.damping(out=d, stiffness=k)
+    np.matmul(state.jac, state.dq, out=twist)
+    twist *= d
+    out = np.multiply(err, k, out=out)
+    out -= twist
     out += target.wrench
     return out
 

@@ -6,10 +6,12 @@ Decision variable: x = ddq, the 7 joint accelerations (rad/s^2). The QP is
     subject to  torque_lower <= M x <= torque_upper     (Nm; rows in "torque space")
                 accel_lower  <=   x <= accel_upper      (rad/s^2; rows in "acceleration space")
 
-so A = [M; I] (14 x 7) with a fixed sparsity pattern. Every limit bounds one of these two
-linear maps of x, and limits on the same map are intersected row by row instead of stacking
-duplicate rows: duplicate rows that are active together make the KKT system OSQP's polishing
-solves singular. Tasks add to P and q; limits intersect their bounds into the row blocks.
+so A = [M; I] (14 x 7) with a fixed sparsity pattern, l = [torque_lower; accel_lower] and
+u = [torque_upper; accel_upper] (`lower`, `upper`: the 14 rows; the four block names are views
+into them). Every limit bounds one of these two linear maps of x, and limits on the same map
+are intersected row by row instead of stacking duplicate rows: duplicate rows that are active
+together make the KKT system OSQP's polishing solves singular. Tasks add to P and q; limits
+intersect their bounds into the row blocks.
 """
 
 from __future__ import annotations
@@ -38,14 +40,22 @@ class QPProblem:
     n = NQ
 
     def __init__(self) -> None:
-        self.P = np.zeros((NQ, NQ))
-        self.q = np.zeros(NQ)
-        self.mass = np.eye(NQ)
-        self.torque_lower = np.full(NQ, -np.inf)
-        self.torque_upper = np.full(NQ, np.inf)
-        self.accel_lower = np.full(NQ, -np.inf)
-        self.accel_upper = np.full(NQ, np.inf)
-        self._buf = np.zeros(NQ)
+        n = NQ
+        self.P = np.zeros((n, n))
+        self.q = np.zeros(n)
+        self.mass = np.eye(n)
+        self.lower = np.full(2 * n, -np.inf)
+        self.upper = np.full(2 * n, np.inf)
+        self.torque_lower = self.lower[:n]
+        self.torque_upper = self.upper[:n]
+        self.accel_lower = self.lower[n:]
+        self.accel_upper = self.upper[n:]
+        self._blocks = {
+            RowSpace.TORQUE: (self.torque_lower, self.torque_upper),
+            RowSpace.ACCELERATION: (self.accel_lower, self.accel_upper),
+        }
+        self.rows = np.zeros(2 * n)  # A x of the last `satisfies` call
+        self._viol = np.zeros(2 * n)
 
     def reset(self, mass: np.ndarray) -> None:
         """Zero the cost and open every row; `mass` (7x7) defines the torque rows."""
@@ -55,35 +65,31 @@ class QPProblem:
         self.reset_bounds()
 
     def reset_bounds(self) -> None:
-        self.torque_lower.fill(-np.inf)
-        self.torque_upper.fill(np.inf)
-        self.accel_lower.fill(-np.inf)
-        self.accel_upper.fill(np.inf)
+        self.lower.fill(-np.inf)
+        self.upper.fill(np.inf)
 
     def bounds(self, space: RowSpace) -> tuple[np.ndarray, np.ndarray]:
-        if space is RowSpace.TORQUE:
-            return self.torque_lower, self.torque_upper
-        return self.accel_lower, self.accel_upper
+        """(lower, upper) views of the rows of `space`."""
+        return self._blocks[space]
 
     def intersect(self, space: RowSpace, lower: np.ndarray, upper: np.ndarray) -> None:
         """Tighten the rows of `space` to [max(l, lower), min(u, upper)]."""
-        lo, hi = self.bounds(space)
+        lo, hi = self._blocks[space]
         np.maximum(lo, lower, out=lo)
         np.minimum(hi, upper, out=hi)
 
     def consistent(self) -> bool:
         """False when some row has lower > upper (the intersection is empty: infeasible)."""
-        return bool(
-            (self.torque_lower <= self.torque_upper).all()
-            and (self.accel_lower <= self.accel_upper).all()
-        )
+        return bool((self.lower <= self.upper).all())
 
     def satisfies(self, x: np.ndarray) -> bool:
-        """Whether x meets every row exactly (no tolerance)."""
-        if not ((x >= self.accel_lower).all() and (x <= self.accel_upper).all()):
-            return False
-        mx = np.matmul(self.mass, x, out=self._buf)
-        return bool((mx >= self.torque_lower).all() and (mx <= self.torque_upper).all())
+        """Whether x meets every row exactly (no tolerance). Implies `consistent()`."""
+        rows, viol = self.rows, self._viol
+        np.matmul(self.mass, x, out=rows[:NQ])
+        rows[NQ:] = x
+        np.subtract(self.lower, rows, out=viol)
+        np.maximum(viol, rows - self.upper, out=viol)
+        return bool(viol.max() <= 0.0)
 
     def unconstrained_solution(self) -> np.ndarray:
         """argmin 1/2 x^T P x + q^T x = -P^-1 q (P must be positive definite)."""
@@ -99,6 +105,4 @@ class QPProblem:
     def dense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(P, q, A, l, u) as dense copies, A = [M; I] (for checks and the reference solver)."""
         a = np.vstack([self.mass, np.eye(NQ)])
-        lo = np.concatenate([self.torque_lower, self.accel_lower])
-        hi = np.concatenate([self.torque_upper, self.accel_upper])
-        return self.P.copy(), self.q.copy(), a, lo, hi
+        return self.P.copy(), self.q.copy(), a, self.lower.copy(), self.upper.copy()

@@ -73,9 +73,10 @@ class OsqpBackend:
         p_rows = [i for j in range(n) for i in range(j + 1)]
         p_ptr = np.cumsum([0] + [j + 1 for j in range(n)])
         self._p_flat = np.array([i * n + j for j in range(n) for i in range(j + 1)])
-        p0 = sparse.csc_matrix(
-            (np.eye(n).ravel()[self._p_flat], np.array(p_rows), p_ptr), shape=(n, n)
-        )
+        # Placeholder values with no zeros (scipy/OSQP would drop explicit zeros from the
+        # pattern): the identity plus 1e-3 off the diagonal, positive definite.
+        p_init = np.full((n, n), 1e-3) + np.eye(n)
+        p0 = sparse.csc_matrix((p_init.ravel()[self._p_flat], np.array(p_rows), p_ptr), (n, n))
         # A = [M; I]: column j holds M[:, j] (rows 0..6) then 1 at row 7 + j.
         a_rows = [r for j in range(n) for r in [*range(n), n + j]]
         a_ptr = np.arange(0, (n + 1) * (n + 1), n + 1)
@@ -85,27 +86,18 @@ class OsqpBackend:
         self._px = np.zeros(len(self._p_flat))
         self._ax = np.ones(n * (n + 1))
         self._ax_m = self._ax.reshape(n, n + 1)[:, :n]  # column-major view of M's entries
-        self._l = np.zeros(2 * n)
-        self._u = np.zeros(2 * n)
         self._y0 = np.zeros(2 * n)
         self.solver = osqp.OSQP()
         self.solver.setup(
             p0, np.zeros(n), a0, -np.ones(2 * n), np.ones(2 * n), **self.settings
         )
-        if self.solver._derivative_cache["P"].nnz != len(self._p_flat):  # pattern kept?
-            raise RuntimeError("OSQP dropped entries of the P pattern")
 
     def solve(self, qp: QPProblem, warm_x: np.ndarray | None) -> BackendResult:
-        n = NQ
         np.take(qp.P, self._p_flat, out=self._px)
         # CSC column j of the M block is M[:, j] = row j of M (M symmetric) -> M.T = M.
         np.copyto(self._ax_m, qp.mass.T)
-        self._l[:n] = qp.torque_lower
-        self._l[n:] = qp.accel_lower
-        self._u[:n] = qp.torque_upper
-        self._u[n:] = qp.accel_upper
         s = self.solver
-        s.update(Px=self._px, Ax=self._ax, q=qp.q, l=self._l, u=self._u)
+        s.update(Px=self._px, Ax=self._ax, q=qp.q, l=qp.lower, u=qp.upper)
         if warm_x is not None:
             s.warm_start(x=warm_x, y=self._y0)
         res = s.solve(raise_error=False)
@@ -188,7 +180,8 @@ class QPResult:
     (backend, after dropping limits), or "unconstrained" (every backend call failed: x* is
     returned and the caller clips the torque). `dropped`: names of the limits dropped.
     `active`: names of limits with a row at its bound (tolerance 1e-6 (1 + |bound|)).
-    `solve_time_s`: wall time of the backend calls (0 on the fast path).
+    `solve_time_s`: wall time of the backend calls (0 on the fast path). `attempts`: the
+    backend status of each relaxation level tried, in order.
     """
 
     x: np.ndarray
@@ -201,24 +194,39 @@ class QPResult:
     solve_time_s: float = 0.0
     backend_calls: int = 0
     unconstrained: np.ndarray = field(default_factory=lambda: np.zeros(NQ))
-
-
-def _rows(limit: Limit, x: np.ndarray, mx: np.ndarray) -> np.ndarray:
-    return mx if limit.space is RowSpace.TORQUE else x
+    attempts: tuple[str, ...] = ()
 
 
 def active_limits(
-    limits: Sequence[Limit], x: np.ndarray, mass: np.ndarray, rtol: float = 1e-6
+    qp: QPProblem, limits: Sequence[Limit], x: np.ndarray, rtol: float = 1e-6
 ) -> tuple[str, ...]:
-    """Names of the limits with at least one row at (or beyond) its own bound at x."""
-    mx = mass @ x
-    names = []
-    for lim in limits:
-        r = _rows(lim, x, mx)
-        tol_u = rtol * (1.0 + np.abs(np.where(np.isfinite(lim.upper), lim.upper, 0.0)))
-        tol_l = rtol * (1.0 + np.abs(np.where(np.isfinite(lim.lower), lim.lower, 0.0)))
-        if ((r >= lim.upper - tol_u) | (r <= lim.lower + tol_l)).any():
-            names.append(lim.name)
+    """Names of the limits owning a QP row that is at (or beyond) its bound at x.
+
+    A row is active when it lies within rtol (1 + |bound|) of its bound; the limit owning it is
+    the one whose own bound equals the QP's (intersected) bound on that row.
+    """
+    n = NQ
+    rows = np.empty(2 * n)
+    np.matmul(qp.mass, x, out=rows[:n])
+    rows[n:] = x
+    # With an infinite bound the tolerance is inf - inf = nan and the comparison is False.
+    with np.errstate(invalid="ignore"):
+        at_upper = rows >= qp.upper - rtol * (1.0 + np.abs(qp.upper))
+        at_lower = rows <= qp.lower + rtol * (1.0 + np.abs(qp.lower))
+    idx = np.flatnonzero(at_upper | at_lower)
+    if idx.size == 0:
+        return ()
+    names: list[str] = []
+    for i in idx.tolist():
+        space = RowSpace.TORQUE if i < n else RowSpace.ACCELERATION
+        j = i % n
+        for lim in limits:
+            if lim.space is not space or lim.name in names:
+                continue
+            if (at_upper[i] and lim.upper[j] == qp.upper[i]) or (
+                at_lower[i] and lim.lower[j] == qp.lower[i]
+            ):
+                names.append(lim.name)
     return tuple(names)
 
 
@@ -228,21 +236,22 @@ def solve_qp(
     backend: QPBackend,
     *,
     fast_path: bool = True,
-    warm_x: np.ndarray | None = None,
+    warm_start: bool = False,
 ) -> QPResult:
     """Solve the assembled QP (rows already intersected from `limits`); see module docstring.
 
-    `warm_x`: a starting point passed to the backend (e.g. x* after fast-path steps, so OSQP
-    does not start from a stale solution). Returns a `QPResult`.
+    `warm_start`: start the backend from x* (and zero duals) instead of its previous solution;
+    use it when the previous solution is stale (the last steps took the fast path).
     """
     x_star = qp.unconstrained_solution()
-    if fast_path and qp.consistent() and qp.satisfies(x_star):
+    if fast_path and qp.satisfies(x_star):
         return QPResult(x=x_star, path="fast", unconstrained=x_star)
     priorities = sorted({lim.priority for lim in limits}, reverse=True)
     dropped: list[str] = []
     solve_time = 0.0
     calls = 0
     status = "infeasible rows"
+    attempts: list[str] = []
     first = True
     for level, cutoff in enumerate(priorities):
         kept = [lim for lim in limits if lim.priority <= cutoff]
@@ -252,25 +261,28 @@ def solve_qp(
             for lim in kept:
                 qp.intersect(lim.space, lim.lower, lim.upper)
         if not qp.consistent():
+            attempts.append("infeasible rows")
             continue
         t0 = time.perf_counter()
-        res = backend.solve(qp, warm_x if first else x_star)
+        res = backend.solve(qp, x_star if (warm_start or not first) else None)
         solve_time += time.perf_counter() - t0
         calls += 1
         first = False
         status = res.status
+        attempts.append(status)
         if res.ok and res.x is not None:
             return QPResult(
                 x=res.x,
                 path="relaxed" if dropped else "qp",
                 dropped=tuple(dropped),
-                active=active_limits(kept, res.x, qp.mass),
+                active=active_limits(qp, kept, res.x),
                 status=res.status,
                 iterations=res.iterations,
                 polished=res.polished,
                 solve_time_s=solve_time,
                 backend_calls=calls,
                 unconstrained=x_star,
+                attempts=tuple(attempts),
             )
     return QPResult(
         x=x_star,
@@ -280,4 +292,5 @@ def solve_qp(
         solve_time_s=solve_time,
         backend_calls=calls,
         unconstrained=x_star,
+        attempts=tuple(attempts),
     )

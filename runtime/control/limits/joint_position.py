@@ -18,6 +18,13 @@ q_hi'. For a state that is not viable (discriminant < 0, after a disturbance), t
 -a_brake (brake as hard as assumed possible). The lower limit is the mirror image
 (q -> -q, v -> -v). a_brake must be a deceleration the torque limits can always provide; the
 margin absorbs the model error within a period and the torque-rate ramp.
+
+Shortcut (exact for the QP when joint velocity rows are present, as in the controller): if
+`velocity_limits` v_max is given, a row is provably looser than the velocity row on the same
+joint (whose bound is <= max((v_max - v) / dt, -a_brake)) whenever a = (v_max - v) / dt meets
+(1) and (2), i.e. when  q_hi' - q >= dt (v + v_max) / 2 + v_max^2 / (2 a_brake); if that holds
+for every row, all rows are left open (+-inf) and the quadratic is not evaluated. This is the
+common case (every joint further than ~0.1-0.3 rad from its limit).
 """
 
 from __future__ import annotations
@@ -35,7 +42,9 @@ class JointPositionLimit(Limit):
     """Acceleration rows keeping lower + margin <= q <= upper - margin (rad).
 
     `braking_acceleration` a_brake (rad/s^2, scalar or per joint) is the deceleration assumed
-    available for stopping; `margin` in rad.
+    available for stopping; `margin` in rad; `velocity_limits` (rad/s): enables the shortcut of
+    the module docstring (only valid together with a `JointVelocityLimit` of at most these
+    limits).
     """
 
     name = "joint_position"
@@ -49,6 +58,7 @@ class JointPositionLimit(Limit):
         *,
         margin: float = 0.05,
         braking_acceleration: npt.ArrayLike = 10.0,
+        velocity_limits: npt.ArrayLike | None = None,
     ) -> None:
         super().__init__()
         lo = np.broadcast_to(np.asarray(lower, dtype=float), (NQ,)) + margin
@@ -59,54 +69,72 @@ class JointPositionLimit(Limit):
         self.braking = np.broadcast_to(np.asarray(braking_acceleration, float), (NQ,)).copy()
         if np.any(self.braking <= 0.0):
             raise ValueError("braking_acceleration must be > 0")
-        # Row 0: the upper limit in (q, v); row 1: the lower limit mirrored (-q, -v).
-        self._limit = np.stack([hi, -lo])
-        self._brake = np.stack([self.braking, self.braking])
-        self._gap = np.zeros((2, NQ))
-        self._vel = np.zeros((2, NQ))
-        self._b = np.zeros((2, NQ))
-        self._c = np.zeros((2, NQ))
-        self._disc = np.zeros((2, NQ))
-        self._root = np.zeros((2, NQ))
-        self._step = np.zeros((2, NQ))
+        # Rows 0-6: the upper limit in (q, v); rows 7-13: the lower limit mirrored (-q, -v).
+        self._limit = np.concatenate([hi, -lo])
+        self._brake = np.concatenate([self.braking, self.braking])
+        self._neg_brake = -self._brake
+        self._tiny = np.finfo(float).tiny
+        self._gap, self._vel, self._b, self._c, self._s, self._root, self._step, self._tmp = (
+            np.zeros(2 * NQ) for _ in range(8)
+        )
+        if velocity_limits is None:
+            self._skip_vmax: np.ndarray | None = None
+        else:
+            vmax = np.broadcast_to(np.asarray(velocity_limits, dtype=float), (NQ,))
+            self._skip_vmax = np.concatenate([vmax, vmax])
+            self._skip_const = self._skip_vmax**2 / (2.0 * self._brake)
+        self._pos = np.zeros(2 * NQ, dtype=bool)
+        self._bad = np.zeros(2 * NQ, dtype=bool)
 
     def compute_bounds(self, ctx: ControlContext) -> None:
         if ctx.state is None:
             raise RuntimeError("no state")
         dt = ctx.dt
         q, v = ctx.state.q, ctx.state.dq
-        gap, vel, b, c, disc, root, step = (
-            self._gap,
-            self._vel,
-            self._b,
-            self._c,
-            self._disc,
-            self._root,
-            self._step,
-        )
-        np.subtract(self._limit[0], q, out=gap[0])
-        np.add(self._limit[1], q, out=gap[1])
-        vel[0] = v
-        np.negative(v, out=vel[1])
+        n = NQ
+        gap, vel, b, c, s = self._gap, self._vel, self._b, self._c, self._s
+        root, step, tmp = self._root, self._step, self._tmp
+        np.subtract(self._limit[:n], q, out=gap[:n])  # distance to the limit, rad
+        np.add(self._limit[n:], q, out=gap[n:])
+        vel[:n] = v  # velocity toward the limit, rad/s
+        np.negative(v, out=vel[n:])
+        if self._skip_vmax is not None:
+            np.add(vel, self._skip_vmax, out=tmp)
+            tmp *= 0.5 * dt
+            tmp += self._skip_const
+            if bool((gap >= tmp).all()):
+                self.upper.fill(np.inf)
+                self.lower.fill(-np.inf)
+                return
         # (1): a <= 2 (gap - dt v) / dt^2
         np.multiply(vel, dt, out=step)
         np.subtract(gap, step, out=step)
         step *= 2.0 / (dt * dt)
-        # (2): b = a_brake + 2 v / dt, c = -a_brake * step + v^2 / dt^2
+        # (2): a^2 + b a + c <= 0, b = a_brake + 2 v / dt, c = v^2 / dt^2 - a_brake * (1)
         np.multiply(vel, 2.0 / dt, out=b)
         b += self._brake
         np.multiply(vel, vel, out=c)
         c *= 1.0 / (dt * dt)
-        c -= self._brake * step
-        np.multiply(b, b, out=disc)
-        disc -= 4.0 * c
-        viable = disc >= 0.0
-        np.sqrt(np.maximum(disc, 0.0), out=disc)
-        # Upper root without cancellation: (-b + s)/2 for b <= 0, -2c / (b + s) for b > 0.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            np.where(b > 0.0, -2.0 * c / (b + disc), 0.5 * (disc - b), out=root)
+        np.multiply(self._brake, step, out=tmp)
+        c -= tmp
+        np.multiply(b, b, out=s)  # discriminant b^2 - 4c
+        np.multiply(c, 4.0, out=tmp)
+        s -= tmp
+        np.less(s, 0.0, out=self._bad)  # not viable: cannot stop in time
+        np.maximum(s, 0.0, out=s)
+        np.sqrt(s, out=s)
+        # Upper root (-b + s) / 2, written as -2c / (b + s) where b > 0 (no cancellation).
+        np.subtract(s, b, out=root)
+        root *= 0.5
+        np.abs(b, out=tmp)
+        tmp += s
+        tmp += self._tiny
+        np.divide(c, tmp, out=tmp)
+        tmp *= -2.0
+        np.greater(b, 0.0, out=self._pos)
+        np.copyto(root, tmp, where=self._pos)
         np.minimum(root, step, out=root)
-        np.copyto(root, -self._brake, where=~viable)
-        np.maximum(root, -self._brake, out=root)
-        np.copyto(self.upper, root[0])
-        np.negative(root[1], out=self.lower)
+        np.copyto(root, self._neg_brake, where=self._bad)
+        np.maximum(root, self._neg_brake, out=root)
+        np.copyto(self.upper, root[:n])
+        np.negative(root[n:], out=self.lower)

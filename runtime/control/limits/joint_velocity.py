@@ -1,17 +1,29 @@
-"""Joint velocity limits as acceleration bounds (a velocity damper with horizon T).
+"""Joint velocity limits as acceleration bounds over the control period (jerk-aware).
 
-With v_lim = scale * v_max (rad/s) and the horizon T = max(horizon, dt) (s), the rows are
+With v_lim = scale * v_max (rad/s), g = v_lim - v the velocity headroom of a joint, dt the
+control period (s) and j a jerk (rad/s^3) the joint can be assumed to achieve, the upper row is
 
-    min((-v_lim - v) / T, a_brake)  <=  ddq  <=  max((v_lim - v) / T, -a_brake).
+    ddq <= max( 2 g / (dt + sqrt(dt^2 + 2 max(g, 0) / j)),  -a_brake ),
 
-Safety: if |v| <= v_lim and the executed acceleration a over the period dt satisfies the
-bounds, then v + dt a <= v + (dt / T)(v_lim - v) <= v_lim (since dt / T <= 1), and the same
-for -v_lim: |v| <= v_lim is invariant, and v approaches the limit at most exponentially with
-time constant T, so the acceleration (and torque) needed near the limit changes smoothly rather
-than in one step (which the torque-rate limit could not follow). The clamp at -a_brake only
-matters for a state already beyond v_lim (after a disturbance): it then brakes at a_brake
-instead of demanding an arbitrary deceleration. scale < 1 leaves room for the model error
-within a period.
+and the lower row the mirror image (v -> -v). For g >= 0 the bound equals
+j (sqrt(dt^2 + 2 g / j) - dt): the largest a such that, after holding a for dt, the
+acceleration can still be ramped down to 0 at jerk j before v reaches v_lim:
+v + dt a + a^2 / (2 j) <= v_lim.
+
+Safety (the horizon argument): with u = 2 g / j, dt * bound <= g  <=>  dt sqrt(dt^2 + u) <=
+dt^2 + u / 2  <=>  0 <= u^2 / 4, true for every j > 0. So if |v| <= v_lim and the executed
+acceleration over the period meets the rows, |v + dt a| <= v_lim: the set |dq| <= v_lim is
+invariant. Far from the limit the bound is ~ sqrt(2 g j) (it does not restrict ordinary motion
+much), and it shrinks to 0 as v -> v_lim at a rate the torque-rate limit can follow: j is
+derived each step from that limit: j_i = f alpha r_i / M_ii with r the torque rate (Nm/s),
+M_ii the inertia's diagonal, and alpha = 1 / max_i (sum_k |M_ik| r_k / M_kk) / r_i <= 1, so
+that all joints ramping at their j at once change no joint torque faster than f r
+(sum_k |M_ik| j_k <= f r_i); f = `jerk_fraction` leaves room for the change of the bias
+torques. This keeps the velocity rows and the torque-rate rows from contradicting each other
+in most cases. As j -> inf
+the bound tends to g / dt (stop within one period). For a state already beyond v_lim (g < 0,
+after a disturbance) the bound is g / dt, clamped at -a_brake: it brakes at a_brake rather than
+demanding an arbitrary deceleration. scale < 1 leaves room for the model error within a period.
 """
 
 from __future__ import annotations
@@ -21,13 +33,18 @@ import numpy.typing as npt
 
 from runtime.control.context import ControlContext
 from runtime.control.limits.limit import Limit
+from runtime.control.limits.torque_rate import DEFAULT_TORQUE_RATE
 from runtime.control.problem import RowSpace
 from runtime.robot import NQ, VELOCITY_LIMITS
 
 
 class JointVelocityLimit(Limit):
-    """Acceleration rows keeping |dq| <= scale * v_max (rad/s); `horizon` T in s,
-    `braking_acceleration` a_brake in rad/s^2 (scalar or per joint)."""
+    """Acceleration rows keeping |dq| <= scale * v_max (rad/s).
+
+    `torque_rate` (Nm/s) and `jerk_fraction` set the assumed jerk (see the module docstring);
+    `braking_acceleration` a_brake (rad/s^2) caps the deceleration asked of a joint that is
+    already too fast. Scalars or per-joint arrays.
+    """
 
     name = "joint_velocity"
     space = RowSpace.ACCELERATION
@@ -38,31 +55,54 @@ class JointVelocityLimit(Limit):
         limits: npt.ArrayLike = VELOCITY_LIMITS,
         *,
         scale: float = 0.95,
-        horizon: float = 0.02,
+        torque_rate: npt.ArrayLike = DEFAULT_TORQUE_RATE,
+        jerk_fraction: float = 0.8,
         braking_acceleration: npt.ArrayLike = 10.0,
     ) -> None:
         super().__init__()
         if not 0.0 < scale <= 1.0:
             raise ValueError("scale must lie in (0, 1]")
-        if horizon <= 0.0:
-            raise ValueError("horizon must be > 0")
-        self.limits = np.broadcast_to(np.asarray(limits, dtype=float), (NQ,)).copy()
+        if jerk_fraction <= 0.0:
+            raise ValueError("jerk_fraction must be > 0")
+        limits = np.broadcast_to(np.asarray(limits, dtype=float), (NQ,))
+        rate = np.broadcast_to(np.asarray(torque_rate, dtype=float), (NQ,))
+        braking = np.broadcast_to(np.asarray(braking_acceleration, dtype=float), (NQ,))
+        if np.any(limits <= 0.0) or np.any(rate <= 0.0) or np.any(braking <= 0.0):
+            raise ValueError("limits, torque rates and braking accelerations must be > 0")
+        self.limits = limits.copy()
         self.scale = float(scale)
-        self.horizon = float(horizon)
-        self.braking = np.broadcast_to(np.asarray(braking_acceleration, float), (NQ,)).copy()
-        if np.any(self.limits <= 0.0) or np.any(self.braking <= 0.0):
-            raise ValueError("velocity limits and braking accelerations must be > 0")
-        self._vlim = self.scale * self.limits
-        self._neg_braking = -self.braking
+        self.jerk_fraction = float(jerk_fraction)
+        # Row 0: toward +v_lim; row 1: toward -v_lim (mirrored, v -> -v).
+        self._vlim = scale * limits
+        self._rate = rate.copy()
+        self._half_f = self.jerk_fraction / 2.0
+        self._neg_brake = -braking
+        self._absm = np.zeros((NQ, NQ))
+        self._w, self._coef = np.zeros(NQ), np.zeros(NQ)
+        self._g, self._s = np.zeros((2, NQ)), np.zeros((2, NQ))
 
     def compute_bounds(self, ctx: ControlContext) -> None:
         if ctx.state is None:
             raise RuntimeError("no state")
-        inv_t = 1.0 / max(self.horizon, ctx.dt)
-        v = ctx.state.dq
-        np.subtract(self._vlim, v, out=self.upper)
-        self.upper *= inv_t
-        np.maximum(self.upper, self._neg_braking, out=self.upper)
-        np.add(self._vlim, v, out=self.lower)
-        self.lower *= -inv_t
-        np.minimum(self.lower, self.braking, out=self.lower)
+        dt, mass, v = ctx.dt, ctx.state.mass, ctx.state.dq
+        g, s, w, coef = self._g, self._s, self._w, self._coef
+        # headroom g (rad/s): row 0 v_lim - v, row 1 v_lim + v
+        np.subtract(self._vlim, v, out=g[0])
+        np.add(self._vlim, v, out=g[1])
+        # jerk j_k = f alpha w_k, w = r / diag(M), alpha = 1 / max_i (|M| w)_i / r_i
+        np.divide(self._rate, np.diagonal(mass), out=w)
+        np.abs(mass, out=self._absm)
+        np.matmul(self._absm, w, out=coef)
+        coef /= self._rate
+        np.multiply(w, self._half_f / float(coef.max()), out=coef)  # j / 2
+        # bound = max(2 g / (dt + sqrt(dt^2 + 2 max(g, 0) / j)), -a_brake)
+        np.maximum(g, 0.0, out=s)
+        s /= coef
+        s += dt * dt
+        np.sqrt(s, out=s)
+        s += dt
+        np.divide(g, s, out=s)
+        s *= 2.0
+        np.maximum(s, self._neg_brake, out=s)
+        np.copyto(self.upper, s[0])
+        np.negative(s[1], out=self.lower)

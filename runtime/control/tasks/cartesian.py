@@ -29,7 +29,7 @@ class CartesianImpedanceTask(Task):
     """Weighted task-acceleration cost realising F = K e - D xdot + F_ff (world, N and Nm).
 
     `weight` (dimensionless) scales the whole term. After `add_cost`, `wrench` (6,) holds the
-    commanded wrench F of this step.
+    commanded wrench F of this step and `error` (6,) the pose error e (m, rad).
     """
 
     name = "cartesian"
@@ -40,8 +40,10 @@ class CartesianImpedanceTask(Task):
         self.weight = float(weight)
         self.target: ImpedanceTarget | None = None
         self.wrench = np.zeros(6)
+        self.error = np.zeros(6)
         self._jtf = np.zeros(7)
-        self._ggt = np.zeros((7, 7))
+        self._h = np.zeros((7, 7))
+        self._work = (np.zeros(6), np.zeros(6), np.zeros(6))
 
     def set_target(self, target: ImpedanceTarget) -> None:
         self.target = target
@@ -49,13 +51,16 @@ class CartesianImpedanceTask(Task):
     def add_cost(self, ctx: ControlContext, qp: QPProblem) -> None:
         if self.target is None or ctx.state is None:
             raise RuntimeError("CartesianImpedanceTask needs a target and a state")
-        impedance_wrench(ctx.state, self.target, out=self.wrench)
-        np.matmul(ctx.g_mat, ctx.g_mat.T, out=self._ggt)
+        impedance_wrench(
+            ctx.state, self.target, out=self.wrench, error_out=self.error, work=self._work
+        )
         np.matmul(ctx.state.jac.T, self.wrench, out=self._jtf)
-        if self.weight != 1.0:
-            self._ggt *= self.weight
+        if self.weight == 1.0:
+            qp.P += ctx.task_inertia
+        else:
+            np.multiply(ctx.task_inertia, self.weight, out=self._h)
+            qp.P += self._h
             self._jtf *= self.weight
-        qp.P += self._ggt
         qp.q -= self._jtf
 
     def desired_acceleration(self, ctx: ControlContext) -> np.ndarray:

@@ -48,8 +48,7 @@ class PostureTask(Task):
         w = self.weight
         nullspace_torque(ctx.state, self.target, out=self.torque)
         # H = w (M - G G^T)
-        np.matmul(ctx.g_mat, ctx.g_mat.T, out=self._h)
-        np.subtract(ctx.state.mass, self._h, out=self._h)
+        np.subtract(ctx.state.mass, ctx.task_inertia, out=self._h)
         self._h *= w
         qp.P += self._h
         # c = -w (tau_ns - G Q^T L^-1 tau_ns)

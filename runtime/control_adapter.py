@@ -1,0 +1,45 @@
+"""Connects the skills' `Command` to the QP Cartesian impedance controller."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from runtime.backend import Command
+from runtime.control.controller import CartesianImpedanceController, ControllerConfig
+from runtime.control.impedance import ImpedanceTarget
+from runtime.robot import RobotModel, RobotState
+from runtime.scene import Scene
+
+
+class ImpedanceAdapter:
+    """Keeps one `ImpedanceTarget`, updated in place from the command every control step.
+
+    The nullspace rests at the posture the episode started in, so the redundant elbow keeps
+    its configuration instead of drifting."""
+
+    def __init__(self, config: ControllerConfig | None = None) -> None:
+        self.controller = CartesianImpedanceController(config)
+        self.target: ImpedanceTarget | None = None
+
+    def torques(self, state: RobotState, command: Command, dt: float) -> np.ndarray:
+        target = self.target
+        if target is None:
+            target = self.target = ImpedanceTarget.hold(state)
+            self.controller.reset()
+        target.position[:] = command.effective_reference()
+        target.rotation = command.rotation
+        target.translational_stiffness[:] = command.stiffness
+        target.rotational_stiffness[:] = command.rot_stiffness
+        target.wrench[:] = command.wrench
+        return self.controller.compute(state, target, dt)
+
+    @property
+    def last_wrench(self) -> np.ndarray:
+        """The commanded task-space wrench of the last step (N, Nm, world)."""
+        return self.controller.diagnostics.wrench
+
+
+def make_controller(robot: RobotModel, scene: Scene) -> ImpedanceAdapter:
+    """The controller factory the episode loop uses."""
+    del robot, scene  # the controller reads everything from the state each step
+    return ImpedanceAdapter()
