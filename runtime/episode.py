@@ -62,6 +62,8 @@ class Trace:
     wrench: np.ndarray  # (n, 6) N, Nm: the controller's commanded task-space wrench
     contact: np.ndarray  # (n, 3) N: contact force on the tool
     tau: np.ndarray  # (n, 7) Nm: the commanded joint torques
+    q: np.ndarray  # (n, 7) rad
+    dq: np.ndarray  # (n, 7) rad/s
     objects: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (n, 3) m
 
     def trim(self, n: int) -> Trace:
@@ -72,6 +74,8 @@ class Trace:
             self.wrench[:n],
             self.contact[:n],
             self.tau[:n],
+            self.q[:n],
+            self.dq[:n],
             {k: v[:n] for k, v in self.objects.items()},
         )
 
@@ -132,6 +136,8 @@ def run_episode(
         wrench=np.empty((n_control, 6)),
         contact=np.empty((n_control, 3)),
         tau=np.empty((n_control, NQ)),
+        q=np.empty((n_control, NQ)),
+        dq=np.empty((n_control, NQ)),
         objects={name: np.empty((n_control, 3)) for name in scene.free_bodies},
     )
     free = list(scene.free_bodies.items())
@@ -158,6 +164,8 @@ def run_episode(
         trace.wrench[n] = controller.last_wrench
         trace.contact[n] = backend.contact_force()
         trace.tau[n] = backend.tau
+        trace.q[n] = data.qpos[:NQ]
+        trace.dq[n] = data.qvel[:NQ]
         for name, body in free:
             trace.objects[name][n] = data.xpos[body]
         if on_step is not None:

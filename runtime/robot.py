@@ -32,7 +32,7 @@ NQ = 7
 class RobotState:
     """Everything the controller needs at one instant, from pinocchio.
 
-    `pose`: tool point position (m) and rotation matrix (world frame); `jac`: 6x7 tool
+    `position` (m) and `rotation` (3x3): the tool point's pose, world frame; `jac`: 6x7 tool
     Jacobian; `djac_dq`: dJ/dt * dq (6,); `mass`: joint-space inertia incl. armature (7x7);
     `bias`: Coriolis, centrifugal and gravity torques (7,).
     """

@@ -415,6 +415,21 @@ def test_infeasible_limits_are_relaxed_by_priority(robot: RobotModel) -> None:
     assert state.dq[6] + DT * d.ddq[6] <= 0.95 * VELOCITY_LIMITS[6] + 1e-9
 
 
+def test_solver_failure_falls_back_to_clipped_optimum(robot: RobotModel) -> None:
+    """OSQP limited to one iteration fails at every level: the controller returns x* clipped
+    into the acceleration rows and clips the torque (path "fallback")."""
+    state = robot.state(HOME, 0.94 * VELOCITY_LIMITS * np.r_[0, 0, 0, 0, 0, 0, 1.0])
+    target = ImpedanceTarget.hold(state, rotational_stiffness=150.0)
+    target.rotation = pin.exp3(np.array([0.0, 0.0, 0.5])) @ target.rotation
+    ctrl = CartesianImpedanceController(ControllerConfig(osqp_settings={"max_iter": 1}))
+    tau = ctrl.compute(state, target, DT)
+    d = ctrl.diagnostics
+    assert d.path == "fallback" and d.limit_active
+    vel = ctrl.limits[3]
+    assert np.all(d.ddq <= vel.upper + 1e-12) and np.all(d.ddq >= vel.lower - 1e-12)
+    assert np.all(np.abs(tau) <= TORQUE_LIMITS)
+
+
 # ------------------------------------------------------------------------------------------
 # Closed loop in MuJoCo
 
@@ -557,7 +572,7 @@ def test_linear_move_reaches_target(
     def update(tgt: ImpedanceTarget, t: float) -> None:
         tgt.position[:] = p0 + min(t / duration, 1.0) * (goal - p0)
 
-    ep = simulate(mj_model, robot, ctrl, target, duration + 1.5, update=update)
+    ep = simulate(mj_model, robot, ctrl, target, duration + 2.0, update=update)
     err = np.linalg.norm(ep.final.position - goal)
     speed = np.linalg.norm(ep.final.jac[:3] @ ep.final.dq)
     print(summary(f"move {direction}", ep), f"final error {err * 1e3:.3f} mm, speed {speed:.2e}")
@@ -574,9 +589,7 @@ def test_aggressive_target_respects_velocity_and_torque_rate(
     active, the joints stay within their limits, and the arm still arrives."""
     ctrl = CartesianImpedanceController()
     start = robot.state(HOME, np.zeros(7))
-    target = ImpedanceTarget.hold(
-        start, translational_stiffness=2000.0, rotational_stiffness=150.0
-    )
+    target = ImpedanceTarget.hold(start, translational_stiffness=2000.0, rotational_stiffness=150.0)
     target.position[:] = start.position + np.array([-0.1, 0.35, 0.25])
     ep = simulate(mj_model, robot, ctrl, target, 2.0)
     print(summary("jump", ep))

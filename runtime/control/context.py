@@ -10,6 +10,11 @@ factorisation (Q 7x6 orthonormal, R 6x6 upper triangular); G = L Q (7x6). Then
 the task part of the inertia (M - G G^T is its dynamically consistent nullspace part), computed
 without ever inverting Lambda^-1: G G^T <= M stays bounded near singularities, where Lambda
 itself blows up.
+
+Threading note: only LAPACK routines that stay single-threaded for 7x7 problems are used here
+(potrf, trtri, geqrf, orgqr, then small matrix products). A triangular solve with a matrix
+right-hand side (trtrs -> trsm) is avoided: OpenBLAS runs it multithreaded even at this size,
+and with the other core busy one such call took ~12 ms instead of ~2 us.
 """
 
 from __future__ import annotations
@@ -25,8 +30,8 @@ class ControlContext:
 
     Attributes after `update()`: `state`, `dt` (s, the control period), `tau_prev` (7,) Nm or
     None (the previous command), `h` (7,) Nm = bias + joint-damping compensation (so the
-    commanded torque is tau = M ddq + h), `chol` (L), `b_mat` (B), `q_mat` (Q), `g_mat` (G),
-    `task_inertia` (G G^T = J^T Lambda J, 7x7); `r_mat` (R) on demand.
+    commanded torque is tau = M ddq + h), `chol` (L), `chol_inv` (L^-1), `b_mat` (B), `q_mat`
+    (Q), `g_mat` (G), `task_inertia` (G G^T = J^T Lambda J, 7x7); `r_mat` (R) on demand.
     """
 
     def __init__(self, joint_damping: np.ndarray) -> None:
@@ -36,6 +41,7 @@ class ControlContext:
         self.tau_prev: np.ndarray | None = None
         self.h = np.zeros(NQ)
         self.chol = np.zeros((NQ, NQ))
+        self.chol_inv = np.zeros((NQ, NQ))
         self.b_mat = np.zeros((NQ, 6))
         self.q_mat = np.zeros((NQ, 6))
         self.g_mat = np.zeros((NQ, 6))
@@ -53,11 +59,12 @@ class ControlContext:
         if info != 0:
             raise np.linalg.LinAlgError(f"mass matrix not positive definite (dpotrf info {info})")
         self.chol = chol
-        b_mat, info = lapack.dtrtrs(chol, state.jac.T, lower=1)
+        chol_inv, info = lapack.dtrtri(chol, lower=1)
         if info != 0:
-            raise np.linalg.LinAlgError(f"triangular solve failed (dtrtrs info {info})")
-        self.b_mat = b_mat
-        qr, tau, _, info = lapack.dgeqrf(b_mat)
+            raise np.linalg.LinAlgError(f"triangular inverse failed (dtrtri info {info})")
+        self.chol_inv = chol_inv
+        np.matmul(chol_inv, state.jac.T, out=self.b_mat)
+        qr, tau, _, info = lapack.dgeqrf(self.b_mat)
         if info != 0:
             raise np.linalg.LinAlgError(f"QR failed (dgeqrf info {info})")
         self._qr = qr
@@ -73,16 +80,10 @@ class ControlContext:
         """R (6x6) of B = Q R; R^T R = Lambda^-1."""
         return np.triu(self._qr[:6])
 
-    def solve_mass(self, rhs: np.ndarray) -> np.ndarray:
-        """M^-1 rhs (rhs (7,) or (7, k))."""
-        x, info = lapack.dpotrs(self.chol, rhs, lower=1)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"dpotrs info {info}")
-        return x
-
     def solve_chol(self, rhs: np.ndarray) -> np.ndarray:
         """L^-1 rhs."""
-        x, info = lapack.dtrtrs(self.chol, rhs, lower=1)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"dtrtrs info {info}")
-        return x
+        return self.chol_inv @ rhs
+
+    def solve_mass(self, rhs: np.ndarray) -> np.ndarray:
+        """M^-1 rhs = L^-T L^-1 rhs."""
+        return self.chol_inv.T @ (self.chol_inv @ rhs)

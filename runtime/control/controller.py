@@ -75,7 +75,7 @@ class ControllerConfig:
 class ControllerDiagnostics:
     """What the last `compute` did.
 
-    - `path`: "fast" | "qp" | "relaxed" | "unconstrained" (see `qp.QPResult`).
+    - `path`: "fast" | "qp" | "relaxed" | "fallback" (see `qp.QPResult`).
     - `wrench` (6,): commanded impedance wrench F = K e - D xdot + F_ff at the tool point,
       world frame (N, Nm): the reward terms' "applied wrench".
     - `pose_error` (6,): p_ref - p (m) and the axis-angle error (rad), world frame.
@@ -84,7 +84,8 @@ class ControllerDiagnostics:
       `tau_clip` (Nm): the largest amount by which the torque had to be clipped (0 unless the
       solver returned a slightly infeasible point or every backend call failed).
     - `solve_time_us`: backend time; `compute_time_us`: the whole `compute` call.
-    - `status`, `iterations`, `polished`: from the backend (OSQP: polish 1 = success).
+    - `status`, `iterations`, `polished`: from the backend (OSQP polish: 1 = success,
+      2 = not needed, -1 = failed).
     """
 
     path: str = "none"

@@ -93,12 +93,14 @@ class QPProblem:
 
     def unconstrained_solution(self) -> np.ndarray:
         """argmin 1/2 x^T P x + q^T x = -P^-1 q (P must be positive definite)."""
-        c, info = lapack.dpotrf(self.P, lower=1, clean=0)
+        # P = C C^T, x = -C^-T C^-1 q (trtri + products: no multithreaded trsm, see context.py)
+        c, info = lapack.dpotrf(self.P, lower=1, clean=1)
         if info != 0:
             raise np.linalg.LinAlgError(f"QP Hessian not positive definite (dpotrf info {info})")
-        x, info = lapack.dpotrs(c, self.q, lower=1)
+        c_inv, info = lapack.dtrtri(c, lower=1)
         if info != 0:
-            raise np.linalg.LinAlgError(f"dpotrs info {info}")
+            raise np.linalg.LinAlgError(f"dtrtri info {info}")
+        x = c_inv.T @ (c_inv @ self.q)
         x *= -1.0
         return x
 

@@ -6,9 +6,10 @@
    the QP is strictly convex with a unique minimiser; x* minimises the cost over all of R^7,
    hence over the feasible set that contains it). No solver is called.
 2. Otherwise the backend solves the QP with every limit.
-3. If that is infeasible (an empty row intersection, or the solver says so), limits are
-   dropped by decreasing `priority` (torque rate first, then joint position / velocity) and the
-   QP solved again; the torque limit alone is always feasible (M is invertible).
+3. If that fails (an empty row intersection, or the solver reports infeasibility or stops at
+   max_iter), limits are dropped by decreasing `priority` (torque rate first, then joint
+   position / velocity) and the QP solved again; the torque limit alone is always feasible
+   (M is invertible). A backend's "solved inaccurate" counts as solved.
 
 Backends share one interface, `solve(qp, warm_x) -> BackendResult`:
 `OsqpBackend` (osqp.OSQP set up once with a fixed sparsity pattern: P's full upper triangle,
@@ -50,7 +51,8 @@ _OSQP_OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCUR
 @dataclass
 class BackendResult:
     """One solver call: `x` (7,) rad/s^2 (None unless `ok`), solver status text, iterations,
-    and for OSQP the polish status (1 = polished, -1 = polishing failed, 0 = not run)."""
+    and for OSQP the polish status (1 = polished, 2 = not needed: no active row, -1 = failed,
+    0 = not run)."""
 
     ok: bool
     x: np.ndarray | None
@@ -88,9 +90,7 @@ class OsqpBackend:
         self._ax_m = self._ax.reshape(n, n + 1)[:, :n]  # column-major view of M's entries
         self._y0 = np.zeros(2 * n)
         self.solver = osqp.OSQP()
-        self.solver.setup(
-            p0, np.zeros(n), a0, -np.ones(2 * n), np.ones(2 * n), **self.settings
-        )
+        self.solver.setup(p0, np.zeros(n), a0, -np.ones(2 * n), np.ones(2 * n), **self.settings)
 
     def solve(self, qp: QPProblem, warm_x: np.ndarray | None) -> BackendResult:
         np.take(qp.P, self._p_flat, out=self._px)
@@ -177,8 +177,9 @@ class QPResult:
     """Outcome of `solve_qp`.
 
     `x`: ddq (7,) rad/s^2. `path`: "fast" (closed form), "qp" (backend, all limits), "relaxed"
-    (backend, after dropping limits), or "unconstrained" (every backend call failed: x* is
-    returned and the caller clips the torque). `dropped`: names of the limits dropped.
+    (backend, after dropping limits), or "fallback" (every backend call failed: x* clipped into
+    the acceleration rows; the torque rows are then enforced only by the caller clipping the
+    torque). `dropped`: names of the limits dropped.
     `active`: names of limits with a row at its bound (tolerance 1e-6 (1 + |bound|)).
     `solve_time_s`: wall time of the backend calls (0 on the fast path). `attempts`: the
     backend status of each relaxation level tried, in order.
@@ -284,10 +285,18 @@ def solve_qp(
                 unconstrained=x_star,
                 attempts=tuple(attempts),
             )
+    # Every backend call failed (e.g. max_iter on the torque-only QP): keep the safety rows in
+    # acceleration space at least, by clipping x* into their intersection.
+    lo, hi = np.full(NQ, -np.inf), np.full(NQ, np.inf)
+    for lim in limits:
+        if lim.space is RowSpace.ACCELERATION:
+            np.maximum(lo, lim.lower, out=lo)
+            np.minimum(hi, lim.upper, out=hi)
+    x = np.clip(x_star, lo, hi) if bool((lo <= hi).all()) else x_star.copy()
     return QPResult(
-        x=x_star,
-        path="unconstrained",
-        dropped=tuple(lim.name for lim in limits),
+        x=x,
+        path="fallback",
+        dropped=tuple(lim.name for lim in limits if lim.space is RowSpace.TORQUE),
         status=status,
         solve_time_s=solve_time,
         backend_calls=calls,

@@ -20,10 +20,10 @@ M_ii the inertia's diagonal, and alpha = 1 / max_i (sum_k |M_ik| r_k / M_kk) / r
 that all joints ramping at their j at once change no joint torque faster than f r
 (sum_k |M_ik| j_k <= f r_i); f = `jerk_fraction` leaves room for the change of the bias
 torques. This keeps the velocity rows and the torque-rate rows from contradicting each other
-in most cases. As j -> inf
-the bound tends to g / dt (stop within one period). For a state already beyond v_lim (g < 0,
-after a disturbance) the bound is g / dt, clamped at -a_brake: it brakes at a_brake rather than
-demanding an arbitrary deceleration. scale < 1 leaves room for the model error within a period.
+in most cases. As j -> inf the bound tends to g / dt (stop within one period). For a state
+already beyond v_lim (g < 0, after a disturbance) the bound is g / dt, clamped at -a_brake: it
+brakes at a_brake rather than demanding an arbitrary deceleration. scale < 1 leaves room for
+the model error within a period.
 """
 
 from __future__ import annotations

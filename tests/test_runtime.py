@@ -1,0 +1,110 @@
+"""Episodes in real physics: the skills drive the QP impedance controller in MuJoCo."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from runtime.control_adapter import make_controller
+from runtime.episode import run_episode
+from runtime.robot import POSITION_LIMITS, TORQUE_LIMITS, VELOCITY_LIMITS
+from runtime.world import sample_world
+from skilang.compiler import CompileResult, compile_file
+
+ROOT = Path(__file__).resolve().parent.parent
+pytestmark = pytest.mark.slow
+
+SEARCH = {
+    "peg_insertion.force": -3.0,
+    "peg_insertion.radius": 0.012,
+    "peg_insertion.path_velocity": 0.03,
+}
+
+
+@pytest.fixture(scope="module")
+def peg() -> CompileResult:
+    result = compile_file(str(ROOT / "tasks" / "peg_in_hole.sk"))
+    assert result.ok
+    return result
+
+
+def test_spiral_search_inserts_the_peg(peg: CompileResult) -> None:
+    assert peg.task and peg.tree
+    world = sample_world(peg.task, 0, 1)
+    result = run_episode(peg.task, peg.tree, world, make_controller, SEARCH, 18.0)
+    assert result.status == "success", result.message
+    tr = result.trace
+    # the approach ended above the box, then the peg went into the hole
+    assert tr.tool[:, 2].min() < 0.30 - 0.02
+    assert np.all(np.abs(tr.tau) <= TORQUE_LIMITS + 1e-9)
+
+
+def test_without_search_the_peg_rests_on_the_box(peg: CompileResult) -> None:
+    assert peg.task and peg.tree
+    world = sample_world(peg.task, 0, 1)  # this world's hole is 8 mm off
+    assert max(abs(v) for v in world.samples.values()) > 0.005
+    result = run_episode(peg.task, peg.tree, world, make_controller, {}, 8.0)
+    assert result.status == "timeout"
+    assert result.trace.tool[-1, 2] == pytest.approx(0.30, abs=0.003)  # on the top face
+    assert result.trace.contact[-1, 2] == pytest.approx(5.0, rel=0.2)  # pressing with 5 N
+
+
+def test_run_command_reports_json(tmp_path: Path) -> None:
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "skilang.cli",
+            "run",
+            "tasks/peg_in_hole.sk",
+            "--worlds",
+            "1",
+            "--episode",
+            "4",
+            "--json",
+            "--set",
+            "peg_insertion.radius=12mm",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert 0.0 <= report["success_rate"] <= 1.0
+    assert report["parameters"] == {"peg_insertion.radius": pytest.approx(0.012)}
+    (world,) = report["worlds"]
+    assert world["status"] in ("success", "timeout", "failure")
+    bad = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "skilang.cli",
+            "run",
+            "tasks/peg_in_hole.sk",
+            "--set",
+            "peg_insertion.radius=3N",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert bad.returncode == 1 and "not a unit of m" in bad.stderr
+
+
+def test_joint_limits_hold_during_an_episode(peg: CompileResult) -> None:
+    assert peg.task and peg.tree
+    world = sample_world(peg.task, 3, 0, "unknown")
+    result = run_episode(peg.task, peg.tree, world, make_controller, SEARCH, 6.0)
+    tr = result.trace
+    assert np.all(np.abs(tr.tau) <= TORQUE_LIMITS + 1e-9)
+    assert np.all(np.abs(tr.q) <= POSITION_LIMITS)
+    assert np.all(np.abs(tr.dq) <= VELOCITY_LIMITS)
+    assert result.status in ("success", "timeout")
