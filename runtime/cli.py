@@ -71,6 +71,11 @@ def parse_setting(text: str) -> tuple[str, float, str | None]:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    if args.video:
+        import os
+
+        # MuJoCo picks its OpenGL platform when it is first imported.
+        os.environ.setdefault("MUJOCO_GL", "osmesa")
     from runtime.runner import RunError, run_task
 
     try:

@@ -41,7 +41,7 @@ def render_video(
     renderer: mujoco.Renderer | None = None
     camera = mujoco.MjvCamera()
     camera.lookat[:] = [0.5, 0.0, 0.3]
-    camera.distance, camera.azimuth, camera.elevation = 1.3, 150.0, -25.0
+    camera.distance, camera.azimuth, camera.elevation = 1.6, 135.0, -20.0
     every = max(1, round(1.0 / (fps * Rates().control_dt)))
 
     def grab(model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:

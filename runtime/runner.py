@@ -111,9 +111,23 @@ def run_task(
     if video is not None:
         from runtime.render import render_video
 
-        render_video(
-            task, tree, sample_world(task, seed, 0, starts), factory, parameters, horizon, video
-        )
+        try:
+            frames = render_video(
+                task,
+                tree,
+                sample_world(task, seed, 0, starts),
+                factory,
+                parameters,
+                horizon,
+                video,
+            )
+        except Exception as exc:  # any GL or ffmpeg failure is reported, not raised
+            raise RunError(
+                f"offscreen rendering failed ({exc}); without a GPU install Debian's libosmesa6 "
+                "(MUJOCO_GL=osmesa) or use MUJOCO_GL=egl"
+            ) from exc
+        if progress is not None:
+            print(f"wrote {frames} frames to {video}", file=progress)
     return {
         "task": task.name,
         "seed": seed,

@@ -29,7 +29,7 @@ from skilang.model import TaskModel
 
 HOLE_SEGMENTS = 20
 DEFAULT_TABLE_Z = 0.20
-PUSHER_SIZE = (0.040, 0.010, 0.015)  # half sizes (m), flange frame: 80 mm wide, 20 mm thick
+PUSHER_SIZE = (0.040, 0.010, 0.040)  # half sizes (m), flange frame: 80 x 20 x 80 mm
 CONTACT = {
     "condim": 4,
     "friction": [0.5, 0.005, 0.0001],

@@ -108,3 +108,19 @@ def test_joint_limits_hold_during_an_episode(peg: CompileResult) -> None:
     assert np.all(np.abs(tr.q) <= POSITION_LIMITS)
     assert np.all(np.abs(tr.dq) <= VELOCITY_LIMITS)
     assert result.status in ("success", "timeout")
+
+
+def test_push_with_offsets_reaches_the_goal_and_without_misses_it() -> None:
+    push = compile_file(str(ROOT / "tasks" / "push.sk"))
+    assert push.ok and push.task and push.tree
+    world = sample_world(push.task, 0, 0)
+    offsets = {
+        "push.start_offset_x": 0.02,
+        "push.goal_offset_x": -0.03,
+        "push.goal_offset_y": -0.06,
+    }
+    hit = run_episode(push.task, push.tree, world, make_controller, offsets, 12.0)
+    assert hit.status == "success", hit.message
+    miss = run_episode(push.task, push.tree, world, make_controller, {}, 12.0)
+    assert miss.status == "failure" and "missed the goal" in miss.message
+    assert miss.failed_step == "step2_run"

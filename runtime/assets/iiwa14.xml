@@ -22,7 +22,7 @@
   <default>
     <default class="iiwa">
       <joint axis="0 0 1" armature="0.1" damping="0.1"/>
-      <geom type="capsule" contype="2" conaffinity="1" group="3" rgba="0.9 0.5 0.1 1"
+      <geom type="capsule" contype="2" conaffinity="1" group="1" rgba="0.9 0.5 0.1 1"
             condim="4" friction="0.5 0.005 0.0001" solref="0.004 1" solimp="0.95 0.99 0.001"/>
       <motor ctrllimited="true"/>
     </default>
