@@ -170,7 +170,9 @@ def run_episode(
             trace.objects[name][n] = data.xpos[body]
         if on_step is not None:
             on_step(model, data, n)
-        if not np.isfinite(data.qacc[0]) or any(data.warning[w].number for w in _WARNINGS):
+        # MuJoCo's bad-state warnings are checked at tick rate; a NaN every step (it is cheap).
+        warned = n % k_tick == 0 and any(data.warning[w].number for w in _WARNINGS)
+        if warned or not np.isfinite(data.qacc[0]):
             status, message = "unstable", "the simulation became unstable (NaN or bad state)"
             duration = backend.time
             n += 1

@@ -65,29 +65,36 @@ class RobotModel:
         else:
             self.frame = flange
         self.tool_offset = tool_offset
+        self._zero = np.zeros(NQ)
+        self._lower = np.tril_indices(NQ, -1)
 
     @cached_property
     def torque_limits(self) -> np.ndarray:
         return TORQUE_LIMITS.copy()
 
     def state(self, q: np.ndarray, dq: np.ndarray) -> RobotState:
+        """The dynamics and tool kinematics at (q, dq), ~10 us: only what the controller uses
+        (`computeAllTerms` would take ~25 us)."""
         m, d, f = self.model, self.data, self.frame
-        pin.computeAllTerms(m, d, q, dq)  # M (upper triangle), nle, Jacobians, placements
-        pin.updateFramePlacements(m, d)
-        jac = pin.getFrameJacobian(m, d, f, pin.LOCAL_WORLD_ALIGNED)
-        # computeAllTerms leaves joint accelerations at zero, so the classical acceleration of
-        # the frame is exactly dJ/dt * dq.
-        pin.forwardKinematics(m, d, q, dq, np.zeros(NQ))
+        # Kinematics with zero joint acceleration: the frame's classical acceleration is then
+        # exactly dJ/dt * dq.
+        pin.forwardKinematics(m, d, q, dq, self._zero)
+        pin.updateFramePlacement(m, d, f)
         acc = pin.getFrameClassicalAcceleration(m, d, f, pin.LOCAL_WORLD_ALIGNED)
-        mass = np.triu(d.M) + np.triu(d.M, 1).T
+        djac_dq = np.concatenate([acc.linear, acc.angular])
         oMf = d.oMf[f]
+        position, rotation = oMf.translation.copy(), oMf.rotation.copy()
+        jac = pin.computeFrameJacobian(m, d, q, f, pin.LOCAL_WORLD_ALIGNED).copy()
+        mass = pin.crba(m, d, q).copy()  # upper triangle only
+        mass[self._lower] = mass.T[self._lower]
+        bias = pin.nonLinearEffects(m, d, q, dq).copy()
         return RobotState(
             q=q.copy(),
             dq=dq.copy(),
-            position=oMf.translation.copy(),
-            rotation=oMf.rotation.copy(),
-            jac=jac.copy(),
-            djac_dq=np.concatenate([acc.linear, acc.angular]),
+            position=position,
+            rotation=rotation,
+            jac=jac,
+            djac_dq=djac_dq,
             mass=mass,
-            bias=d.nle.copy(),
+            bias=bias,
         )

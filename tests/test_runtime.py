@@ -124,3 +124,33 @@ def test_push_with_offsets_reaches_the_goal_and_without_misses_it() -> None:
     miss = run_episode(push.task, push.tree, world, make_controller, {}, 12.0)
     assert miss.status == "failure" and "missed the goal" in miss.message
     assert miss.failed_step == "step2_run"
+
+
+def test_video_renders_offscreen(tmp_path: Path) -> None:
+    """Needs Mesa's offscreen GL (Debian's libosmesa6, which .ci/run installs)."""
+    out = tmp_path / "peg.mp4"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "skilang.cli",
+            "run",
+            "tasks/peg_in_hole.sk",
+            "--episode",
+            "1",
+            "--video",
+            str(out),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "wrote 25 frames" in r.stderr
+    import imageio_ffmpeg
+
+    reader = imageio_ffmpeg.read_frames(str(out))
+    meta = next(reader)
+    frames = list(reader)
+    assert meta["size"] == (480, 360) and len(frames) == 25
