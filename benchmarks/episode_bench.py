@@ -39,6 +39,9 @@ def main() -> int:
     horizon = args.seconds or (task.learning.episode_s if task.learning else 10.0)
     world = sample_world(task, 0, args.world)
     rates = Rates()
+    # Warm-up: one-time costs (imports of py_trees and networkx, the pinocchio model) are paid
+    # once per process, not per episode; a learning run amortises them over thousands.
+    run_episode(task, compiled.tree, world, make_controller, params, 0.2, rates)
     result = run_episode(task, compiled.tree, world, make_controller, params, horizon, rates)
     simulated = len(result.trace.t) * rates.control_dt
     # Baseline: the same scene, the same torques, plain mj_step.

@@ -117,7 +117,7 @@ def run_episode(
     if start is not None and "joints" in world.obj(start).props:
         data.qpos[:NQ] = world.joints(start)
     mujoco.mj_forward(model, data)
-    robot = RobotModel(tool_offset=scene.tool_offset)
+    robot = _robot_model(scene.tool_offset)
     controller = controller_factory(robot, scene)
     backend = SimulationBackend(task, world, scene, robot, controller, rates.control_dt)
     bt = build_pytrees(
@@ -191,6 +191,16 @@ def run_episode(
         trace=trace.trim(n),
         world=world,
     )
+
+
+_ROBOTS: dict[float, RobotModel] = {}
+
+
+def _robot_model(tool_offset: float) -> RobotModel:
+    """Pinocchio models by tool offset, built once per process (parsing the MJCF takes ms)."""
+    if tool_offset not in _ROBOTS:
+        _ROBOTS[tool_offset] = RobotModel(tool_offset=tool_offset)
+    return _ROBOTS[tool_offset]
 
 
 def _failed_step(bt: py_trees.trees.BehaviourTree) -> str | None:
