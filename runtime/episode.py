@@ -29,6 +29,7 @@ from skilang.model import TaskModel
 Status = py_trees.common.Status
 
 _WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADCTRL,  # NaN or infinite torques: MuJoCo zeroes them
     mujoco.mjtWarning.mjWARN_BADQACC,
     mujoco.mjtWarning.mjWARN_BADQPOS,
     mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -173,7 +174,10 @@ def run_episode(
         # MuJoCo's bad-state warnings are checked at tick rate; a NaN every step (it is cheap).
         warned = n % k_tick == 0 and any(data.warning[w].number for w in _WARNINGS)
         if warned or not np.isfinite(data.qacc[0]):
-            status, message = "unstable", "the simulation became unstable (NaN or bad state)"
+            status, message = (
+                "unstable",
+                "the simulation became unstable (NaN or bad state/control)",
+            )
             duration = backend.time
             n += 1
             break

@@ -154,3 +154,21 @@ def test_video_renders_offscreen(tmp_path: Path) -> None:
     meta = next(reader)
     frames = list(reader)
     assert meta["size"] == (480, 360) and len(frames) == 25
+
+
+class _BrokenController:
+    """A controller gone wrong (NaN torques): the episode must end as a recorded failure."""
+
+    last_wrench = np.zeros(6)
+
+    def torques(self, state, command, dt):  # type: ignore[no-untyped-def]
+        return np.full(7, np.nan)
+
+
+def test_an_unstable_simulation_is_a_recorded_outcome(peg: CompileResult) -> None:
+    assert peg.task and peg.tree
+    world = sample_world(peg.task, 0, 0)
+    result = run_episode(peg.task, peg.tree, world, lambda r, s: _BrokenController(), {}, 5.0)
+    assert result.status == "unstable" and not result.success
+    assert "unstable" in result.message
+    assert result.duration_s < 5.0
