@@ -66,6 +66,8 @@ class Trace:
     q: np.ndarray  # (n, 7) rad
     dq: np.ndarray  # (n, 7) rad/s
     objects: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (n, 3) m
+    #: name -> (n, 4) orientation quaternions (w, x, y, z), world frame
+    orientations: dict[str, np.ndarray] = field(default_factory=dict)
 
     def trim(self, n: int) -> Trace:
         return Trace(
@@ -78,6 +80,7 @@ class Trace:
             self.q[:n],
             self.dq[:n],
             {k: v[:n] for k, v in self.objects.items()},
+            {k: v[:n] for k, v in self.orientations.items()},
         )
 
 
@@ -140,6 +143,7 @@ def run_episode(
         q=np.empty((n_control, NQ)),
         dq=np.empty((n_control, NQ)),
         objects={name: np.empty((n_control, 3)) for name in scene.free_bodies},
+        orientations={name: np.empty((n_control, 4)) for name in scene.free_bodies},
     )
     free = list(scene.free_bodies.items())
     k_phys, k_tick = rates.physics_per_control, rates.controls_per_tick
@@ -169,6 +173,7 @@ def run_episode(
         trace.dq[n] = data.qvel[:NQ]
         for name, body in free:
             trace.objects[name][n] = data.xpos[body]
+            trace.orientations[name][n] = data.xquat[body]
         if on_step is not None:
             on_step(model, data, n)
         # MuJoCo's bad-state warnings are checked at tick rate; a NaN every step (it is cheap).

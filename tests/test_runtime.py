@@ -121,6 +121,9 @@ def test_push_with_offsets_reaches_the_goal_and_without_misses_it() -> None:
     }
     hit = run_episode(push.task, push.tree, world, make_controller, offsets, 12.0)
     assert hit.status == "success", hit.message
+    quat = hit.trace.orientations["crate"][-1]
+    assert abs(np.linalg.norm(quat) - 1.0) < 1e-9
+    assert 2 * np.degrees(np.arccos(min(1.0, abs(quat[0])))) < 10.0  # turned less than 10 deg
     miss = run_episode(push.task, push.tree, world, make_controller, {}, 12.0)
     assert miss.status == "failure" and "missed the goal" in miss.message
     assert miss.failed_step == "step2_run"
