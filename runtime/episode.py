@@ -150,6 +150,7 @@ def run_episode(
     status, message = "timeout", f"the tree did not finish within {horizon_s:g} s"
     duration = horizon_s
     n = 0
+    failed: str | None = None
     for n in range(n_control):
         backend.time = n * rates.control_dt
         if n % k_tick == 0:
@@ -157,7 +158,11 @@ def run_episode(
             root = bt.root.status
             if root in (Status.SUCCESS, Status.FAILURE):
                 status = "success" if root == Status.SUCCESS else "failure"
-                message = _failure_message(bt) if root == Status.FAILURE else "done"
+                message = "done"
+                if root == Status.FAILURE:
+                    leaf = _failed_leaf(bt)
+                    failed = None if leaf is None else str(leaf.name)
+                    message = f"{failed}: {leaf.feedback_message}" if leaf else "the tree failed"
                 duration = backend.time
                 break
         backend.control_step()
@@ -165,7 +170,7 @@ def run_episode(
             mujoco.mj_step(model, data)
         trace.t[n] = backend.time
         trace.tool[n] = backend.state.position
-        trace.reference[n] = backend.command.effective_reference()
+        np.add(backend.command.reference, backend.command.offset, out=trace.reference[n])
         trace.wrench[n] = controller.last_wrench
         trace.contact[n] = backend.contact_force()
         trace.tau[n] = backend.tau
@@ -188,7 +193,6 @@ def run_episode(
             break
     else:
         n = n_control
-    failed = _failed_step(bt) if status == "failure" else None
     return EpisodeResult(
         success=status == "success",
         status=status,
@@ -212,15 +216,9 @@ def _robot_model(tool_offset: float) -> RobotModel:
     return _ROBOTS[tool_offset]
 
 
-def _failed_step(bt: py_trees.trees.BehaviourTree) -> str | None:
+def _failed_leaf(bt: py_trees.trees.BehaviourTree) -> py_trees.behaviour.Behaviour | None:
+    """The leaf whose FAILURE failed the tree."""
     for node in bt.root.iterate():
         if node.status == Status.FAILURE and not node.children:
-            return str(node.name)
+            return node
     return None
-
-
-def _failure_message(bt: py_trees.trees.BehaviourTree) -> str:
-    for node in bt.root.iterate():
-        if node.status == Status.FAILURE and not node.children:
-            return f"{node.name}: {node.feedback_message}"
-    return "the tree failed"

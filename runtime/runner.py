@@ -7,12 +7,13 @@ from typing import IO, Any
 
 import numpy as np
 
+from runtime.control_adapter import make_controller
 from runtime.episode import EpisodeResult, run_episode
 from runtime.world import StartSet, sample_world
 from skilang.compiler import CompileResult, compile_file
 from skilang.diagnostics import render_text
 from skilang.scenario import Scenario
-from skilang.units import UnitError, parse_unit
+from skilang.units import UnitError, parse_unit, si_dim
 
 
 class RunError(Exception):
@@ -36,20 +37,13 @@ def resolve_settings(
                 u = parse_unit(unit)
             except UnitError as exc:
                 raise RunError(f"--set {name}: {exc}") from exc
-            expected = (0, 0, 0, 0) if p.unit == "1" else parse_unit(p.unit).dim
-            if u.dim != expected:
+            if u.dim != si_dim(p.unit):
                 raise RunError(f"--set {name}: '{unit}' is not a unit of {p.unit}")
             value = u.to_si(value)
         if p.low is not None and p.high is not None and not p.low <= value <= p.high:
             raise RunError(f"--set {name}: {value:g} {p.unit} is outside [{p.low:g}, {p.high:g}]")
         out[name] = round(value) if p.type == "int" else value
     return out
-
-
-def controller_factory():  # type: ignore[no-untyped-def]
-    from runtime.control_adapter import make_controller
-
-    return make_controller
 
 
 def summarize(result: EpisodeResult) -> dict[str, Any]:
@@ -84,7 +78,7 @@ def run_task(
     task, tree, scenario = compiled.task, compiled.tree, compiled.scenario
     parameters = resolve_settings(scenario, settings)
     horizon = episode_s or (task.learning.episode_s if task.learning else 10.0)
-    factory = controller_factory()
+    factory = make_controller
     rows = []
     for i in range(worlds):
         world = sample_world(task, seed, i, starts)

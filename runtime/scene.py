@@ -76,12 +76,17 @@ def _geom(
     if quat is not None:
         g.quat = list(quat)
     g.rgba = list(rgba)
-    g.contype, g.conaffinity = WORLD_CONTYPE, WORLD_CONAFFINITY
+    _contact(g, WORLD_CONTYPE, WORLD_CONAFFINITY)
+    return g
+
+
+def _contact(g: mujoco.MjsGeom, contype: int, conaffinity: int) -> None:
+    """The contact settings every colliding geom of the scene shares (REFERENCE section 6)."""
+    g.contype, g.conaffinity = contype, conaffinity
     g.condim = CONTACT["condim"]
     g.friction = CONTACT["friction"]
     g.solref = CONTACT["solref"]
     g.solimp = CONTACT["solimp"]
-    return g
 
 
 def _hole_box(spec: mujoco.MjSpec, world: WorldInstance, name: str) -> np.ndarray:
@@ -187,11 +192,7 @@ def _tool(
     else:
         kind = "none"
     if kind != "none":
-        g.contype, g.conaffinity = 2, 1  # type: ignore[possibly-undefined]
-        g.condim = CONTACT["condim"]
-        g.friction = CONTACT["friction"]
-        g.solref = CONTACT["solref"]
-        g.solimp = CONTACT["solimp"]
+        _contact(g, 2, 1)  # type: ignore[possibly-undefined]  # the robot's collision classes
     tip = link7.add_site()
     tip.name = "tool_tip"
     tip.pos = [0, 0, flange_z + length]

@@ -9,8 +9,12 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from skilang import __version__
+
+if TYPE_CHECKING:
+    from skilang.diagnostics import Diagnostic, SourceCache
 
 BUILTIN_COMMANDS = ("check", "compile")
 
@@ -91,15 +95,15 @@ def _register_plugins(sub: argparse._SubParsersAction) -> None:  # type: ignore[
             print(f"warning: command '{ep.name}' is unavailable: {exc}", file=sys.stderr)
 
 
-def _print_diagnostics(result_diags: list, sources: object, fmt: str) -> None:
+def _print_diagnostics(diags: list[Diagnostic], sources: SourceCache, fmt: str) -> None:
     from skilang.diagnostics import render_text
 
     if fmt == "text":
-        for d in result_diags:
-            print(render_text(d, sources), file=sys.stderr)  # type: ignore[arg-type]
+        for d in diags:
+            print(render_text(d, sources), file=sys.stderr)
 
 
-def _summary_line(diags: list) -> str:
+def _summary_line(diags: list[Diagnostic]) -> str:
     errors = sum(1 for d in diags if d.severity == "error")
     warnings = sum(1 for d in diags if d.severity == "warning")
     return f"{errors} error{'s' if errors != 1 else ''}, {warnings} warning" + (

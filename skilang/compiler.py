@@ -10,6 +10,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from skilang.ast import Span
 from skilang.bt.spec import TreeSpec, build_tree
 from skilang.check import is_task
 from skilang.diagnostics import Diagnostic, DiagnosticBag, SourceCache
@@ -48,7 +49,7 @@ class CompileResult:
         )
 
 
-def _goal_span(check: CheckResult):  # type: ignore[no-untyped-def]
+def _goal_span(check: CheckResult) -> Span | None:
     root = check.program.root
     if root is not None and root.goals:
         return root.goals[0].span
@@ -121,8 +122,6 @@ def _warn_missing_implementations(task: TaskModel, plan: Plan, bag: DiagnosticBa
             skill = task.skill(name)
             assert skill is not None
             src = skill.source
-            from skilang.ast import Span
-
             span = Span(
                 line=src.line, column=src.column, end_line=src.line, end_column=src.column + 4
             )

@@ -116,6 +116,11 @@ def parse_unit(text: str) -> Unit:
     return Unit(text=text, scale=scale, dim=(dim[0], dim[1], dim[2], dim[3]))
 
 
+def si_dim(unit: str) -> Dim:
+    """The dimension of an SI unit as the task model writes it (`si_unit`; "1": none)."""
+    return DIMENSIONLESS if unit == "1" else parse_unit(unit).dim
+
+
 def dim_name(dim: Dim) -> str:
     """A readable name for a dimension: `length`, `force`, or the SI unit when it has no name."""
     if dim in _DIM_NAMES:

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from helpers import skilang
 
 pytestmark = pytest.mark.slow
 
@@ -15,13 +15,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def run(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "skilang.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    return skilang(*args, cwd=cwd, timeout=120)
 
 
 @pytest.mark.parametrize("command", [[], ["check"], ["compile"]])

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import skilang
 
 from runtime.control_adapter import make_controller
 from runtime.episode import run_episode
@@ -55,24 +54,16 @@ def test_without_search_the_peg_rests_on_the_box(peg: CompileResult) -> None:
 
 
 def test_run_command_reports_json(tmp_path: Path) -> None:
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "skilang.cli",
-            "run",
-            "tasks/peg_in_hole.sk",
-            "--worlds",
-            "1",
-            "--episode",
-            "4",
-            "--json",
-            "--set",
-            "peg_insertion.radius=12mm",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
+    r = skilang(
+        "run",
+        "tasks/peg_in_hole.sk",
+        "--worlds",
+        "1",
+        "--episode",
+        "4",
+        "--json",
+        "--set",
+        "peg_insertion.radius=12mm",
         timeout=300,
     )
     assert r.returncode == 0, r.stderr
@@ -81,21 +72,7 @@ def test_run_command_reports_json(tmp_path: Path) -> None:
     assert report["parameters"] == {"peg_insertion.radius": pytest.approx(0.012)}
     (world,) = report["worlds"]
     assert world["status"] in ("success", "timeout", "failure")
-    bad = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "skilang.cli",
-            "run",
-            "tasks/peg_in_hole.sk",
-            "--set",
-            "peg_insertion.radius=3N",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    bad = skilang("run", "tasks/peg_in_hole.sk", "--set", "peg_insertion.radius=3N", timeout=120)
     assert bad.returncode == 1 and "not a unit of m" in bad.stderr
 
 
@@ -132,23 +109,7 @@ def test_push_with_offsets_reaches_the_goal_and_without_misses_it() -> None:
 def test_video_renders_offscreen(tmp_path: Path) -> None:
     """Needs Mesa's offscreen GL (Debian's libosmesa6, which .ci/run installs)."""
     out = tmp_path / "peg.mp4"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "skilang.cli",
-            "run",
-            "tasks/peg_in_hole.sk",
-            "--episode",
-            "1",
-            "--video",
-            str(out),
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    r = skilang("run", "tasks/peg_in_hole.sk", "--episode", "1", "--video", str(out), timeout=300)
     assert r.returncode == 0, r.stderr
     assert "wrote 25 frames" in r.stderr
     import imageio_ffmpeg

@@ -9,11 +9,7 @@ from skilang.check.quantities import Ctx, to_si
 from skilang.check.scope import Scope
 from skilang.model import LearnSpec, Objective, OptimizerSpec, RewardTerm, SkillDef, SkillParameter
 from skilang.schema import LEARN_SETTINGS, OPTIMIZERS, REWARD_TERMS, ArgSpec
-from skilang.units import DIMENSIONLESS, NAMED_DIMS, Dim, parse_unit
-
-
-def si_dim(unit: str) -> Dim:
-    return DIMENSIONLESS if unit == "1" else parse_unit(unit).dim
+from skilang.units import DIMENSIONLESS, NAMED_DIMS, si_dim
 
 
 def arg_value(
