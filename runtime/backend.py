@@ -4,7 +4,8 @@ Skills (py_trees behaviours, stdlib_skills) read the simulated state and set the
 command: a reference pose (m, world frame; the tool points down), translational and
 rotational stiffness (N/m, Nm/rad, per world axis), a feed-forward wrench (N, Nm, world frame),
 and optionally a motion generator that moves the reference every control step and an overlay
-(the spiral search) added to it. The episode loop calls `control_step` every control period.
+(the spiral search) added to it. The episode loop calls `control_step` every control period,
+after `mj_step1` (see runtime/mujoco_state.py).
 """
 
 from __future__ import annotations
@@ -12,9 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Protocol
 
-import mujoco
 import numpy as np
 
+from runtime.mujoco_state import MujocoStateReader
 from runtime.robot import NQ, RobotModel, RobotState
 from runtime.scene import Scene
 from runtime.world import WorldInstance, nominal_world
@@ -66,7 +67,11 @@ class SimulationBackend:
         robot: RobotModel,
         controller: Controller,
         control_dt: float = 0.002,
+        dynamics: str = "mujoco",
     ) -> None:
+        """`dynamics`: where the controller's `RobotState` comes from: "mujoco" (MuJoCo's own
+        forward pass; the loop calls `control_step` between `mj_step1` and `mj_step2`) or
+        "pinocchio" (`robot.state`, as on a real arm). Both are the same model."""
         self.task = task
         self.world = world
         self.scene = scene
@@ -76,20 +81,25 @@ class SimulationBackend:
         self.controller = controller
         self.control_dt = control_dt
         self.time = 0.0
-        self.state = robot.state(self.data.qpos[:NQ].copy(), self.data.qvel[:NQ].copy())
+        self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
+        if dynamics == "mujoco":
+            self._read_state = MujocoStateReader(self.model, self.data, scene.tool_site).read
+        elif dynamics == "pinocchio":
+            self._read_state = self._pinocchio_state
+        else:
+            raise ValueError(f"unknown dynamics source {dynamics!r}")
+        self.state = self._read_state()
         self.command = Command(
             reference=self.state.position.copy(), rotation=self.state.rotation.copy()
         )
         self.tau = np.zeros(NQ)
-        self._tool_geom = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "tool")
-        self._force6 = np.zeros(6)
         #: What the robot believes: the world model without the randomisation's noise.
         self.belief = nominal_world(task, world)
 
     # ---- what skills read --------------------------------------------------------------
     def tool_position(self) -> np.ndarray:
-        """The tool tip (m, world)."""
-        return self.state.position
+        """The tool tip (m, world), as of the last control step."""
+        return self.state.position.copy()
 
     def tool_velocity(self) -> np.ndarray:
         """The tool tip's linear velocity (m/s, world)."""
@@ -158,22 +168,17 @@ class SimulationBackend:
             cmd.reference = cmd.motion.step(dt)
         if cmd.overlay is not None:
             cmd.offset = cmd.overlay.step(dt)
-        self.state = self.robot.state(self.data.qpos[:NQ], self.data.qvel[:NQ])
+        self.state = self._read_state()
         self.tau = self.controller.torques(self.state, cmd, dt)
-        self.data.ctrl[:NQ] = self.tau
+        self._ctrl[:NQ] = self.tau
+
+    def _pinocchio_state(self) -> RobotState:
+        return self.robot.state(self._qpos[:NQ], self._qvel[:NQ])
 
     def contact_force(self) -> np.ndarray:
-        """Total contact force (N, world) that the world exerts on the tool geom."""
-        total = np.zeros(3)
-        tool = self._tool_geom
-        if tool < 0:
-            return total
-        f = self._force6
-        for i in range(self.data.ncon):
-            c = self.data.contact[i]
-            if tool in (c.geom1, c.geom2):
-                mujoco.mj_contactForce(self.model, self.data, i, f)
-                frame = c.frame.reshape(3, 3)
-                world = frame.T @ f[:3]
-                total += world if c.geom2 == tool else -world
-        return total
+        """Net contact force (N, world) the world exerts on the tool, from the scene's
+        contact sensor (zeros without a tool)."""
+        adr = self.scene.contact_sensor
+        if adr < 0:
+            return np.zeros(3)
+        return -self.data.sensordata[adr : adr + 3]

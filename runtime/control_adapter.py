@@ -26,8 +26,8 @@ class ImpedanceAdapter:
         if target is None:
             target = self.target = ImpedanceTarget.hold(state)
             self.controller.reset()
-        target.position[:] = command.effective_reference()
-        target.rotation = command.rotation
+        np.add(command.reference, command.offset, out=target.position)
+        target.rotation[:] = command.rotation
         target.translational_stiffness[:] = command.stiffness
         target.rotational_stiffness[:] = command.rot_stiffness
         target.wrench[:] = command.wrench

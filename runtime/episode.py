@@ -10,17 +10,18 @@ becomes unstable (NaN state, MuJoCo warnings) ends the episode as a recorded fai
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
-import numpy as np
 import py_trees
 
 from runtime.backend import Controller, SimulationBackend
 from runtime.robot import NQ, RobotModel
 from runtime.scene import Scene, build_scene
+from runtime.trace import Trace, TraceRecorder
 from runtime.world import WorldInstance
 from skilang.bt.pytrees_builder import build_pytrees
 from skilang.bt.spec import TreeSpec
@@ -54,37 +55,6 @@ class Rates:
 
 
 @dataclass
-class Trace:
-    """Per control step records (rows = control steps actually run)."""
-
-    t: np.ndarray
-    tool: np.ndarray  # (n, 3) m
-    reference: np.ndarray  # (n, 3) m
-    wrench: np.ndarray  # (n, 6) N, Nm: the controller's commanded task-space wrench
-    contact: np.ndarray  # (n, 3) N: contact force on the tool
-    tau: np.ndarray  # (n, 7) Nm: the commanded joint torques
-    q: np.ndarray  # (n, 7) rad
-    dq: np.ndarray  # (n, 7) rad/s
-    objects: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (n, 3) m
-    #: name -> (n, 4) orientation quaternions (w, x, y, z), world frame
-    orientations: dict[str, np.ndarray] = field(default_factory=dict)
-
-    def trim(self, n: int) -> Trace:
-        return Trace(
-            self.t[:n],
-            self.tool[:n],
-            self.reference[:n],
-            self.wrench[:n],
-            self.contact[:n],
-            self.tau[:n],
-            self.q[:n],
-            self.dq[:n],
-            {k: v[:n] for k, v in self.objects.items()},
-            {k: v[:n] for k, v in self.orientations.items()},
-        )
-
-
-@dataclass
 class EpisodeResult:
     success: bool
     status: str  # "success", "failure", "timeout" or "unstable"
@@ -110,9 +80,11 @@ def run_episode(
     rates: Rates = Rates(),
     arm: str = "arm",
     on_step: Callable[[mujoco.MjModel, mujoco.MjData, int], None] | None = None,
+    dynamics: str = "mujoco",
 ) -> EpisodeResult:
     """Runs the tree in `world` until it finishes or `horizon_s` (s) of simulated time pass.
-    `on_step(model, data, n)` is called after every control step (rendering uses it)."""
+    `on_step(model, data, n)` is called after every control step (rendering uses it).
+    `dynamics`: the controller's state source, "mujoco" or "pinocchio" (runtime/backend.py)."""
     wall0 = time.perf_counter()
     scene = build_scene(task, world, arm)
     model, data = scene.model, scene.data
@@ -123,7 +95,9 @@ def run_episode(
     mujoco.mj_forward(model, data)
     robot = _robot_model(scene.tool_offset)
     controller = controller_factory(robot, scene)
-    backend = SimulationBackend(task, world, scene, robot, controller, rates.control_dt)
+    backend = SimulationBackend(
+        task, world, scene, robot, controller, rates.control_dt, dynamics=dynamics
+    )
     bt = build_pytrees(
         tree,
         task,
@@ -133,26 +107,18 @@ def run_episode(
         backend=backend,
     )
     n_control = round(horizon_s / rates.control_dt)
-    trace = Trace(
-        t=np.empty(n_control),
-        tool=np.empty((n_control, 3)),
-        reference=np.empty((n_control, 3)),
-        wrench=np.empty((n_control, 6)),
-        contact=np.empty((n_control, 3)),
-        tau=np.empty((n_control, NQ)),
-        q=np.empty((n_control, NQ)),
-        dq=np.empty((n_control, NQ)),
-        objects={name: np.empty((n_control, 3)) for name in scene.free_bodies},
-        orientations={name: np.empty((n_control, 4)) for name in scene.free_bodies},
-    )
-    free = list(scene.free_bodies.items())
+    recorder = TraceRecorder(data, n_control, scene.free_bodies, scene.contact_sensor)
     k_phys, k_tick = rates.physics_per_control, rates.controls_per_tick
+    control_dt = rates.control_dt
+    step1, step2, step = mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_step
+    warning, qacc = data.warning, data.qacc
+    command, record = backend.command, recorder.record
     status, message = "timeout", f"the tree did not finish within {horizon_s:g} s"
     duration = horizon_s
     n = 0
     failed: str | None = None
     for n in range(n_control):
-        backend.time = n * rates.control_dt
+        now = backend.time = n * control_dt
         if n % k_tick == 0:
             bt.tick()
             root = bt.root.status
@@ -163,32 +129,35 @@ def run_episode(
                     leaf = _failed_leaf(bt)
                     failed = None if leaf is None else str(leaf.name)
                     message = f"{failed}: {leaf.feedback_message}" if leaf else "the tree failed"
-                duration = backend.time
+                duration = now
                 break
+        # The control step sits inside the first physics step: mj_step1 computes the state
+        # the controller reads, mj_step2 applies its torques (identical to mj_step with the
+        # Euler integrator).
+        step1(model, data)
         backend.control_step()
-        for _ in range(k_phys):
-            mujoco.mj_step(model, data)
-        trace.t[n] = backend.time
-        trace.tool[n] = backend.state.position
-        np.add(backend.command.reference, backend.command.offset, out=trace.reference[n])
-        trace.wrench[n] = controller.last_wrench
-        trace.contact[n] = backend.contact_force()
-        trace.tau[n] = backend.tau
-        trace.q[n] = data.qpos[:NQ]
-        trace.dq[n] = data.qvel[:NQ]
-        for name, body in free:
-            trace.objects[name][n] = data.xpos[body]
-            trace.orientations[name][n] = data.xquat[body]
+        step2(model, data)
+        for _ in range(k_phys - 1):
+            step(model, data)
+        record(
+            n,
+            now,
+            backend.state.position,
+            command.reference,
+            command.offset,
+            controller.last_wrench,
+            backend.tau,
+        )
         if on_step is not None:
             on_step(model, data, n)
         # MuJoCo's bad-state warnings are checked at tick rate; a NaN every step (it is cheap).
-        warned = n % k_tick == 0 and any(data.warning[w].number for w in _WARNINGS)
-        if warned or not np.isfinite(data.qacc[0]):
+        warned = n % k_tick == 0 and any(warning[w].number for w in _WARNINGS)
+        if warned or not math.isfinite(qacc[0]):
             status, message = (
                 "unstable",
                 "the simulation became unstable (NaN or bad state/control)",
             )
-            duration = backend.time
+            duration = now
             n += 1
             break
     else:
@@ -201,7 +170,7 @@ def run_episode(
         wall_s=time.perf_counter() - wall0,
         failed_step=failed,
         message=message,
-        trace=trace.trim(n),
+        trace=recorder.trace.trim(n),
         world=world,
     )
 

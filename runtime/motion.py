@@ -22,6 +22,7 @@ class LinearMotion:
     speed: float
     accel: float = 0.5
     t: float = 0.0
+    _delta: np.ndarray = field(init=False)
     _length: float = field(init=False)
     _duration: float = field(init=False)
     _t_ramp: float = field(init=False)
@@ -29,7 +30,8 @@ class LinearMotion:
     def __post_init__(self) -> None:
         self.start = np.asarray(self.start, dtype=float)
         self.goal = np.asarray(self.goal, dtype=float)
-        self._length = float(np.linalg.norm(self.goal - self.start))
+        self._delta = self.goal - self.start
+        self._length = float(np.linalg.norm(self._delta))
         v = max(self.speed, 1e-6)
         a = max(self.accel, 1e-6)
         if self._length <= v * v / a:  # triangular profile: never reaches full speed
@@ -64,8 +66,9 @@ class LinearMotion:
         self.t += dt
         if self._length == 0.0:
             return self.goal.copy()
-        s = self._distance(self.t) / self._length
-        return self.start + s * (self.goal - self.start)
+        out = self._delta * (self._distance(self.t) / self._length)
+        out += self.start
+        return out
 
 
 @dataclass

@@ -42,7 +42,7 @@ class RobotState:
     position: np.ndarray
     rotation: np.ndarray
     jac: np.ndarray
-    djac_dq: np.ndarray
+    djac_dq: np.ndarray | None  # None where the source skips it (runtime.mujoco_state)
     mass: np.ndarray
     bias: np.ndarray
 

@@ -49,6 +49,8 @@ class Scene:
     tool: str  # "peg", "pusher" or "none"
     flange_site: int
     tool_site: int
+    #: first index in `data.sensordata` of the tool's net contact force (3,), or -1
+    contact_sensor: int = -1
     hole_top: dict[str, np.ndarray] = field(default_factory=dict)  # box -> top-centre (m)
     free_bodies: dict[str, int] = field(default_factory=dict)  # object -> body id
     spec_xml: str = ""
@@ -177,7 +179,6 @@ def _tool(
         g.type = mujoco.mjtGeom.mjGEOM_CYLINDER
         g.size = [radius, length / 2, 0]
         g.pos = [0, 0, flange_z + length / 2]
-        g.mass = world.scalar(peg, "mass", 0.05)
         g.rgba = [0.8, 0.2, 0.2, 1]
     elif kind == "pusher":
         hx, hy, hz = PUSHER_SIZE
@@ -187,17 +188,35 @@ def _tool(
         g.type = mujoco.mjtGeom.mjGEOM_BOX
         g.size = [hx, hy, hz]
         g.pos = [0, 0, flange_z + hz]
-        g.mass = 0.1
         g.rgba = [0.3, 0.3, 0.3, 1]
     else:
         kind = "none"
     if kind != "none":
+        # The tool adds no inertia: link7's explicit <inertial> wins over geom masses, so the
+        # simulated arm stays the model pinocchio loads from iiwa14.xml.
         _contact(g, 2, 1)  # type: ignore[possibly-undefined]  # the robot's collision classes
+        _contact_sensor(spec)
     tip = link7.add_site()
     tip.name = "tool_tip"
     tip.pos = [0, 0, flange_z + length]
     tip.size = [0.004, 0, 0]
     return kind, length
+
+
+#: MuJoCo's contact-sensor parameters: data = force, reduce = net force, one slot.
+_CONTACT_SENSOR_FORCE, _CONTACT_SENSOR_NETFORCE = 2, 3
+
+
+def _contact_sensor(spec: mujoco.MjSpec) -> None:
+    """A sensor reporting the net contact force between the tool and everything else (N,
+    world frame), computed by MuJoCo instead of a Python loop over the contacts. Its sign:
+    the force the tool exerts on the rest (the world's force on the tool is minus it)."""
+    sensor = spec.add_sensor()
+    sensor.name = "tool_contact"
+    sensor.type = mujoco.mjtSensor.mjSENS_CONTACT
+    sensor.objtype = mujoco.mjtObj.mjOBJ_GEOM
+    sensor.objname = "tool"
+    sensor.intprm = [_CONTACT_SENSOR_FORCE, _CONTACT_SENSOR_NETFORCE, 1]
 
 
 def build_scene(task: TaskModel, world: WorldInstance, arm: str = "arm") -> Scene:
@@ -255,6 +274,7 @@ def build_scene(task: TaskModel, world: WorldInstance, arm: str = "arm") -> Scen
         tool=tool,
         flange_site=model.site("flange").id,
         tool_site=model.site("tool_tip").id,
+        contact_sensor=int(model.sensor("tool_contact").adr[0]) if tool != "none" else -1,
         hole_top=hole_top,
         free_bodies=free,
     )

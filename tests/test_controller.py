@@ -151,9 +151,8 @@ def test_unconstrained_optimum_is_the_impedance_law(robot: RobotModel) -> None:
             )
             ctrl.reset()
             ctrl.compute(state, target, DT)
-            assert ctrl.last_result is not None
             # x* = -P^-1 q, whether or not a limit then made the QP path necessary
-            tau = state.mass @ ctrl.last_result.unconstrained + state.bias + 0.1 * state.dq
+            tau = state.mass @ ctrl.diagnostics.unconstrained + state.bias + 0.1 * state.dq
             m_inv = np.linalg.inv(state.mass)
             jac = state.jac
             lam = np.linalg.inv(jac @ m_inv @ jac.T)
@@ -362,6 +361,20 @@ def test_osqp_agrees_with_cvxpy(robot: RobotModel) -> None:
         assert active[name] >= 15, (name, dict(active))
 
 
+def gentle_case(rng: np.random.Generator, robot: RobotModel) -> tuple[RobotState, ImpedanceTarget]:
+    """A random state and a nearby target: usually no row active (the fast path)."""
+    q = rng.uniform(-0.8, 0.8, 7) * POSITION_LIMITS
+    state = robot.state(q, rng.uniform(-0.05, 0.05, 7) * VELOCITY_LIMITS)
+    target = ImpedanceTarget(
+        state.position + rng.normal(0, 0.003, 3),
+        pin.exp3(rng.normal(0, 0.01, 3)) @ state.rotation,
+        translational_stiffness=rng.uniform(0, 1000, 3),
+        wrench=rng.uniform(-2, 2, 6),
+        rest_posture=q + rng.normal(0, 0.05, 7),
+    )
+    return state, target
+
+
 def test_fast_path_equals_qp_solution(robot: RobotModel) -> None:
     """Where no row is active, the closed-form x* is the QP's solution: it matches OSQP and
     cvxpy solving the full QP."""
@@ -371,15 +384,7 @@ def test_fast_path_equals_qp_solution(robot: RobotModel) -> None:
     cvx_ctrl = CartesianImpedanceController(ControllerConfig(fast_path=False, backend="cvxpy"))
     n_fast = 0
     for _ in range(150):
-        q = rng.uniform(-0.8, 0.8, 7) * POSITION_LIMITS
-        state = robot.state(q, rng.uniform(-0.05, 0.05, 7) * VELOCITY_LIMITS)
-        target = ImpedanceTarget(
-            state.position + rng.normal(0, 0.003, 3),
-            pin.exp3(rng.normal(0, 0.01, 3)) @ state.rotation,
-            translational_stiffness=rng.uniform(0, 1000, 3),
-            wrench=rng.uniform(-2, 2, 6),
-            rest_posture=q + rng.normal(0, 0.05, 7),
-        )
+        state, target = gentle_case(rng, robot)
         fast.reset()
         tau_f = fast.compute(state, target, DT)
         # Half the cases with a torque-rate box around the command (present, not active).
@@ -397,6 +402,54 @@ def test_fast_path_equals_qp_solution(robot: RobotModel) -> None:
             assert rel_err(fast.diagnostics.ddq, ctrl.diagnostics.ddq) <= AGREE_RTOL
             assert tau_f == pytest.approx(tau, abs=1e-4)
     assert n_fast >= 100
+
+
+def test_fused_kernel_equals_the_per_term_path(robot: RobotModel) -> None:
+    """The fused step (one compiled call) and the generic path (one call per task and limit)
+    compute the same step: the same torques, rows and QP on every kind of random case."""
+    rng = np.random.default_rng(7)
+    fused = CartesianImpedanceController()
+    generic = CartesianImpedanceController(ControllerConfig(fused=False))
+    probe = CartesianImpedanceController()
+    paths: collections.Counter[str] = collections.Counter()
+    for i in range(300):
+        if i % 6 == 5:
+            state, target = gentle_case(rng, robot)
+            tau_prev = None
+        else:
+            state, target, tau_prev = random_case(rng, KINDS[i % len(KINDS)], robot, probe)
+        fused.reset(tau_prev)
+        generic.reset(tau_prev)
+        tau_f = fused.compute(state, target, DT)
+        tau_g = generic.compute(state, target, DT)
+        df, dg = fused.diagnostics, generic.diagnostics
+        assert df.path == dg.path
+        paths[df.path] += 1
+        assert tau_f == pytest.approx(tau_g, rel=1e-12, abs=1e-9)
+        assert df.unconstrained == pytest.approx(dg.unconstrained, rel=1e-12, abs=1e-9)
+        assert df.wrench == pytest.approx(dg.wrench, rel=1e-12, abs=1e-12)
+        for lf, lg in zip(fused.limits, generic.limits, strict=True):
+            assert np.array_equal(lf.lower, lg.lower) and np.array_equal(lf.upper, lg.upper)
+    assert paths["fast"] >= 40 and paths["qp"] + paths["relaxed"] >= 40, paths
+
+
+def test_log3_matches_pinocchio() -> None:
+    """The compiled rotation logarithm inverts the exponential map to 1e-9 rad, near 0 and near
+    pi too, and agrees with pinocchio's."""
+    from runtime.control import kernels
+
+    rng = np.random.default_rng(3)
+    out = np.zeros(3)
+    angles = np.r_[
+        rng.uniform(0, np.pi, 300), [0.0, 1e-9, 1e-5, 2e-4], np.pi - 10.0 ** -np.arange(2, 9)
+    ]
+    for angle in angles:
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        rot = pin.exp3(angle * axis)
+        kernels.log3(np.ascontiguousarray(rot), out)
+        assert out == pytest.approx(angle * axis, abs=1e-9), angle
+        assert out == pytest.approx(pin.log3(rot), abs=1e-7), angle
 
 
 def test_infeasible_limits_are_relaxed_by_priority(robot: RobotModel) -> None:

@@ -53,6 +53,21 @@ def test_without_search_the_peg_rests_on_the_box(peg: CompileResult) -> None:
     assert result.trace.contact[-1, 2] == pytest.approx(5.0, rel=0.2)  # pressing with 5 N
 
 
+def test_mujoco_and_pinocchio_state_sources_run_the_same_episode(peg: CompileResult) -> None:
+    """The loop's default state (MuJoCo's forward pass) and pinocchio's drive the same motion:
+    the approach of a peg episode agrees to a micrometre."""
+    assert peg.task and peg.tree
+    world = sample_world(peg.task, 0, 2)
+    runs = [
+        run_episode(peg.task, peg.tree, world, make_controller, SEARCH, 1.5, dynamics=source)
+        for source in ("mujoco", "pinocchio")
+    ]
+    a, b = (r.trace for r in runs)
+    assert len(a.t) == len(b.t) == 750
+    assert np.abs(a.tool - b.tool).max() < 1e-6
+    assert np.abs(a.tau - b.tau).max() < 1e-3
+
+
 def test_run_command_reports_json(tmp_path: Path) -> None:
     r = skilang(
         "run",

@@ -11,17 +11,16 @@ the task part of the inertia (M - G G^T is its dynamically consistent nullspace 
 without ever inverting Lambda^-1: G G^T <= M stays bounded near singularities, where Lambda
 itself blows up.
 
-Threading note: only LAPACK routines that stay single-threaded for 7x7 problems are used here
-(potrf, trtri, geqrf, orgqr, then small matrix products). A triangular solve with a matrix
-right-hand side (trtrs -> trsm) is avoided: OpenBLAS runs it multithreaded even at this size,
-and with the other core busy one such call took ~12 ms instead of ~2 us.
+The factorisations are hand-written compiled kernels (`kernels.factorize`: Cholesky,
+triangular inverse, Householder QR), one call per step: at 7x7 the call overhead of LAPACK
+through scipy cost more than the arithmetic.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import lapack
 
+from runtime.control import kernels
 from runtime.robot import NQ, RobotState
 
 
@@ -46,39 +45,35 @@ class ControlContext:
         self.q_mat = np.zeros((NQ, 6))
         self.g_mat = np.zeros((NQ, 6))
         self.task_inertia = np.zeros((NQ, NQ))
-        self._qr = np.zeros((NQ, 6))
+        self.work = np.zeros((NQ, 6))
 
     def update(self, state: RobotState, dt: float, tau_prev: np.ndarray | None) -> None:
         """Factorise M and the task inertia for `state`; `dt` in s, `tau_prev` in Nm."""
         self.state = state
         self.dt = dt
         self.tau_prev = tau_prev
-        np.multiply(self.joint_damping, state.dq, out=self.h)
-        self.h += state.bias
-        chol, info = lapack.dpotrf(state.mass, lower=1, clean=1)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"mass matrix not positive definite (dpotrf info {info})")
-        self.chol = chol
-        chol_inv, info = lapack.dtrtri(chol, lower=1)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"triangular inverse failed (dtrtri info {info})")
-        self.chol_inv = chol_inv
-        np.matmul(chol_inv, state.jac.T, out=self.b_mat)
-        qr, tau, _, info = lapack.dgeqrf(self.b_mat)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"QR failed (dgeqrf info {info})")
-        self._qr = qr
-        q_mat, _, info = lapack.dorgqr(qr, tau)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"QR failed (dorgqr info {info})")
-        self.q_mat = q_mat
-        np.matmul(chol, q_mat, out=self.g_mat)
-        np.matmul(self.g_mat, self.g_mat.T, out=self.task_inertia)
+        ok = kernels.factorize(
+            state.mass,
+            state.jac,
+            state.dq,
+            state.bias,
+            self.joint_damping,
+            self.h,
+            self.chol,
+            self.chol_inv,
+            self.b_mat,
+            self.q_mat,
+            self.g_mat,
+            self.task_inertia,
+            self.work,
+        )
+        if not ok:
+            raise np.linalg.LinAlgError("mass matrix not positive definite")
 
     @property
     def r_mat(self) -> np.ndarray:
         """R (6x6) of B = Q R; R^T R = Lambda^-1."""
-        return np.triu(self._qr[:6])
+        return np.triu(self.q_mat.T @ self.b_mat)
 
     def solve_chol(self, rhs: np.ndarray) -> np.ndarray:
         """L^-1 rhs."""

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from runtime.control import kernels
 from runtime.control.context import ControlContext
 from runtime.control.impedance import ImpedanceTarget
 from runtime.control.limits import (
@@ -50,6 +51,8 @@ class ControllerConfig:
       limits/joint_velocity.py). `position_margin` (rad): distance kept from the joint limits.
       `braking_acceleration` (rad/s^2): deceleration assumed available for stopping.
     - `fast_path`: use the closed-form optimum when it satisfies every row.
+    - `fused`: run the standard terms through one compiled kernel (`kernels.fused_step`)
+      instead of one call per task and limit; same arithmetic, a fifth of the time.
     - `backend`: "osqp" (the loop) or "cvxpy" (reference, ~1-2 ms per solve).
     - `osqp_settings`: overrides of `qp.DEFAULT_OSQP_SETTINGS`.
     """
@@ -67,6 +70,7 @@ class ControllerConfig:
     position_margin: float = 0.05
     braking_acceleration: npt.ArrayLike = 10.0
     fast_path: bool = True
+    fused: bool = True
     backend: str = "osqp"
     osqp_settings: dict[str, Any] | None = None
 
@@ -79,8 +83,12 @@ class ControllerDiagnostics:
     - `wrench` (6,): commanded impedance wrench F = K e - D xdot + F_ff at the tool point,
       world frame (N, Nm): the reward terms' "applied wrench".
     - `pose_error` (6,): p_ref - p (m) and the axis-angle error (rad), world frame.
+      Both are the Cartesian task's own arrays, overwritten every step: copy what you keep.
     - `limit_active`: some row at its bound (or a limit dropped); `active_limits`, `dropped`:
       limit names. `ddq` (7,) rad/s^2 and `tau` (7,) Nm: the solution and the command;
+      `unconstrained` (7,) rad/s^2: the QP's unconstrained optimum x* = -P^-1 q (after a
+      fused fast step, `ddq` and `unconstrained` are the controller's buffer, overwritten by
+      the next step: copy what you keep);
       `tau_clip` (Nm): the largest amount by which the torque had to be clipped (0 unless the
       solver returned a slightly infeasible point or every backend call failed).
     - `solve_time_us`: backend time; `compute_time_us`: the whole `compute` call.
@@ -95,6 +103,7 @@ class ControllerDiagnostics:
     active_limits: tuple[str, ...] = ()
     dropped: tuple[str, ...] = ()
     ddq: np.ndarray = field(default_factory=lambda: np.zeros(NQ))
+    unconstrained: np.ndarray = field(default_factory=lambda: np.zeros(NQ))
     tau: np.ndarray = field(default_factory=lambda: np.zeros(NQ))
     tau_clip: float = 0.0
     solve_time_us: float = 0.0
@@ -119,12 +128,9 @@ class CartesianImpedanceController:
         self.qp = QPProblem()
         self.cartesian = CartesianImpedanceTask()
         self.posture = PostureTask(cfg.posture_weight)
-        self.tasks: list[Task] = [
-            self.cartesian,
-            self.posture,
-            RegularizationTask(cfg.regularization),
-        ]
-        self.limits: list[Limit] = [
+        self._regularization = RegularizationTask(cfg.regularization)
+        self.tasks: list[Task] = [self.cartesian, self.posture, self._regularization]
+        self._standard_limits = (
             TorqueLimit(self.torque_limits),
             TorqueRateLimit(cfg.torque_rate),
             JointPositionLimit(
@@ -141,7 +147,18 @@ class CartesianImpedanceController:
                 jerk_fraction=cfg.jerk_fraction,
                 braking_acceleration=cfg.braking_acceleration,
             ),
-        ]
+        )
+        #: The QP's terms, in order; a custom controller may add its own (they then run through
+        #: the generic path, one call per term, instead of the fused kernel).
+        self.limits: list[Limit] = list(self._standard_limits)
+        self._standard_tasks = list(self.tasks)
+        self._limit_list = list(self._standard_limits)
+        self._fused = cfg.fused and cfg.fast_path
+        self._x = np.zeros(NQ)
+        self._tau = np.zeros(NQ)
+        self._zeros = np.zeros(NQ)
+        self._fixed = self._fused_buffers()
+        self._fused_streak = False
         self.backend: QPBackend
         if cfg.backend == "osqp":
             self.backend = OsqpBackend(cfg.osqp_settings)
@@ -149,7 +166,10 @@ class CartesianImpedanceController:
             self.backend = CvxpyBackend()
         else:
             raise ValueError(f"unknown backend {cfg.backend!r}")
-        self.diagnostics = ControllerDiagnostics()
+        self.diagnostics = ControllerDiagnostics(
+            wrench=self.cartesian.wrench, pose_error=self.cartesian.error
+        )
+        #: The last `solve_qp` outcome; None after a step the fused kernel finished alone.
         self.last_result: QPResult | None = None
         self._tau_prev: np.ndarray | None = None
         self._neg_limits = -self.torque_limits
@@ -171,14 +191,48 @@ class CartesianImpedanceController:
         if not dt > 0.0:
             raise ValueError("dt must be > 0")
         ctx, qp = self.context, self.qp
-        ctx.update(state, dt, self._tau_prev)
-        qp.reset(state.mass)
         self.cartesian.target = target
         self.posture.target = target
-        for task in self.tasks:
-            task.add_cost(ctx, qp)
-        for limit in self.limits:
-            limit.add_rows(ctx, qp)
+        if self._fused and self.tasks == self._standard_tasks and self.limits == self._limit_list:
+            ctx.state, ctx.dt, ctx.tau_prev = state, dt, self._tau_prev
+            qp.mass = state.mass
+            prev = self._tau_prev
+            code = kernels.fused_step(
+                state.q,
+                state.dq,
+                state.position,
+                state.rotation,
+                state.jac,
+                state.mass,
+                state.bias,
+                target.position,
+                target.rotation,
+                target.translational_stiffness,
+                target.rotational_stiffness,
+                target.damping_factor,
+                target.translational_damping_floor,
+                target.rotational_damping_floor,
+                target.wrench,
+                target.rest_posture,
+                target.nullspace_stiffness,
+                target.nullspace_damping,
+                prev is not None,
+                self._zeros if prev is None else prev,
+                dt,
+                *self._fixed,
+            )
+            if code == kernels.FAST:
+                return self._finish_fast(t0)
+            if code == kernels.MASS_NOT_PD:
+                raise np.linalg.LinAlgError("mass matrix not positive definite")
+            # The kernel left the assembled QP and the context in place; solve it below.
+        else:
+            ctx.update(state, dt, self._tau_prev)
+            qp.reset(state.mass)
+            for task in self.tasks:
+                task.add_cost(ctx, qp)
+            for limit in self.limits:
+                limit.add_rows(ctx, qp)
         result = solve_qp(
             qp,
             self.limits,
@@ -200,17 +254,90 @@ class CartesianImpedanceController:
         self._tau_prev = tau
 
         d.path = result.path
-        d.wrench[:] = self.cartesian.wrench
-        d.pose_error[:] = self.cartesian.error
+        self._fused_streak = False
         d.active_limits = result.active
         d.dropped = result.dropped
         d.limit_active = bool(result.active or result.dropped)
         d.ddq = result.x
+        d.unconstrained = result.unconstrained
         d.tau = tau
         d.solve_time_us = result.solve_time_s * 1e6
         d.status = result.status
         d.iterations = result.iterations
         d.polished = result.polished
         self.last_result = result
+        d.compute_time_us = (time.perf_counter() - t0) * 1e6
+        return tau.copy()
+
+    def _fused_buffers(self) -> tuple[object, ...]:
+        """`kernels.fused_step`'s arguments after the per-step ones: the terms' parameters and
+        the buffers the kernel fills, fixed for the controller's life (built once: marshalling
+        ~40 attribute reads per step cost as much as the kernel's arithmetic)."""
+        ctx, qp = self.context, self.qp
+        torque, rate, position, velocity = self._standard_limits
+        return (
+            self.cartesian.weight,
+            self.posture.weight,
+            self._regularization.epsilon,
+            ctx.joint_damping,
+            ctx.h,
+            ctx.chol,
+            ctx.chol_inv,
+            ctx.b_mat,
+            ctx.q_mat,
+            ctx.g_mat,
+            ctx.task_inertia,
+            ctx.work,
+            torque.limits,
+            torque.lower,
+            torque.upper,
+            rate.rate,
+            rate.lower,
+            rate.upper,
+            position.upper_limit,
+            position.lower_limit,
+            position.braking,
+            position.skip_vmax,
+            position.lower,
+            position.upper,
+            velocity.v_lim,
+            velocity.rate,
+            velocity.half_fraction,
+            velocity.braking,
+            velocity.lower,
+            velocity.upper,
+            qp.P,
+            qp.q,
+            qp.lower,
+            qp.upper,
+            qp.rows,
+            qp.work,
+            self.cartesian.wrench,
+            self.cartesian.error,
+            self.posture.torque,
+            self._x,
+            self._tau,
+        )
+
+    def _finish_fast(self, t0: float) -> np.ndarray:
+        """Bookkeeping of a step that took the fused fast path."""
+        tau = self._tau.copy()
+        self._tau_prev = tau
+        d = self.diagnostics
+        if not self._fused_streak:  # after a fused fast step these fields are already set
+            self._fused_streak = True
+            self._backend_current = False
+            d.path = "fast"
+            d.tau_clip = 0.0
+            d.active_limits = ()
+            d.dropped = ()
+            d.limit_active = False
+            d.solve_time_us = 0.0
+            d.status = ""
+            d.iterations = 0
+            d.polished = 0
+            self.last_result = None
+            d.ddq = d.unconstrained = self._x  # overwritten in place by every fused step
+        d.tau = tau
         d.compute_time_us = (time.perf_counter() - t0) * 1e6
         return tau.copy()

@@ -27,8 +27,8 @@ import math
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 
+from runtime.control import kernels
 from runtime.robot import HOME, NQ, RobotState
 
 #: Default translational damping floor (N s/m): critical damping of 500 N/m on a unit mass.
@@ -137,19 +137,17 @@ class ImpedanceTarget:
         out[3:] = self.rotational_stiffness
         return out
 
-    def damping(
-        self, out: np.ndarray | None = None, stiffness: np.ndarray | None = None
-    ) -> np.ndarray:
-        """D as a 6-vector: (N s/m) x 3 then (Nm s/rad) x 3, D_i = max(zeta 2 sqrt(K_i), floor).
-
-        `stiffness`: this target's K as returned by `stiffness()` (saves recomputing it).
-        """
-        k = self.stiffness() if stiffness is None else stiffness
-        out = np.sqrt(k, out=out)
-        out *= 2.0 * self.damping_factor
-        np.maximum(out[:3], self.translational_damping_floor, out=out[:3])
-        if self.rotational_damping_floor > 0.0:
-            np.maximum(out[3:], self.rotational_damping_floor, out=out[3:])
+    def damping(self, out: np.ndarray | None = None) -> np.ndarray:
+        """D as a 6-vector: (N s/m) x 3 then (Nm s/rad) x 3, D_i = max(zeta 2 sqrt(K_i), floor)."""
+        out = np.empty(6) if out is None else out
+        kernels.impedance_damping(
+            self.translational_stiffness,
+            self.rotational_stiffness,
+            self.damping_factor,
+            self.translational_damping_floor,
+            self.rotational_damping_floor,
+            out,
+        )
         return out
 
 
@@ -161,8 +159,7 @@ def pose_error(
 ) -> np.ndarray:
     """6-D pose error e = [p_ref - p (m), log(R_ref R^T) (rad, axis-angle, world axes)]."""
     out = np.empty(6) if out is None else out
-    np.subtract(target.position, position, out=out[:3])
-    out[3:] = pin.log3(target.rotation @ rotation.T)
+    kernels.pose_error(position, rotation, target.position, target.rotation, out)
     return out
 
 
@@ -171,22 +168,29 @@ def impedance_wrench(
     target: ImpedanceTarget,
     out: np.ndarray | None = None,
     error_out: np.ndarray | None = None,
-    work: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Commanded wrench at the tool point, world frame: F = K e - D J dq + F_ff (N, Nm).
 
-    `error_out` (6,), if given, receives the pose error e; `work`: three (6,) scratch arrays
-    (K, D, twist) to avoid allocations in a control loop.
+    `error_out` (6,), if given, receives the pose error e.
     """
-    k, d, twist = work if work is not None else (np.empty(6), np.empty(6), np.empty(6))
-    err = pose_error(state.position, state.rotation, target, error_out)
-    target.stiffness(out=k)
-    target.damping(out=d, stiffness=k)
-    np.matmul(state.jac, state.dq, out=twist)
-    twist *= d
-    out = np.multiply(err, k, out=out)
-    out -= twist
-    out += target.wrench
+    out = np.empty(6) if out is None else out
+    error_out = np.empty(6) if error_out is None else error_out
+    kernels.impedance_wrench(
+        state.position,
+        state.rotation,
+        state.jac,
+        state.dq,
+        target.position,
+        target.rotation,
+        target.translational_stiffness,
+        target.rotational_stiffness,
+        target.damping_factor,
+        target.translational_damping_floor,
+        target.rotational_damping_floor,
+        target.wrench,
+        out,
+        error_out,
+    )
     return out
 
 
@@ -194,7 +198,13 @@ def nullspace_torque(
     state: RobotState, target: ImpedanceTarget, out: np.ndarray | None = None
 ) -> np.ndarray:
     """Posture torque tau_ns = K_ns (q_rest - q) - D_ns dq (Nm), before nullspace projection."""
-    out = np.subtract(target.rest_posture, state.q, out=out)
-    out *= target.nullspace_stiffness
-    out -= target.nullspace_damping * state.dq
+    out = np.empty(NQ) if out is None else out
+    kernels.nullspace_torque(
+        state.q,
+        state.dq,
+        target.rest_posture,
+        target.nullspace_stiffness,
+        target.nullspace_damping,
+        out,
+    )
     return out

@@ -19,8 +19,8 @@ from __future__ import annotations
 import enum
 
 import numpy as np
-from scipy.linalg import lapack
 
+from runtime.control import kernels
 from runtime.robot import NQ
 
 
@@ -55,7 +55,7 @@ class QPProblem:
             RowSpace.ACCELERATION: (self.accel_lower, self.accel_upper),
         }
         self.rows = np.zeros(2 * n)  # A x of the last `satisfies` call
-        self._viol = np.zeros(2 * n)
+        self.work = np.zeros((n, n))
 
     def reset(self, mass: np.ndarray) -> None:
         """Zero the cost and open every row; `mass` (7x7) defines the torque rows."""
@@ -75,8 +75,7 @@ class QPProblem:
     def intersect(self, space: RowSpace, lower: np.ndarray, upper: np.ndarray) -> None:
         """Tighten the rows of `space` to [max(l, lower), min(u, upper)]."""
         lo, hi = self._blocks[space]
-        np.maximum(lo, lower, out=lo)
-        np.minimum(hi, upper, out=hi)
+        kernels.intersect(lo, hi, lower, upper)
 
     def consistent(self) -> bool:
         """False when some row has lower > upper (the intersection is empty: infeasible)."""
@@ -84,24 +83,13 @@ class QPProblem:
 
     def satisfies(self, x: np.ndarray) -> bool:
         """Whether x meets every row exactly (no tolerance). Implies `consistent()`."""
-        rows, viol = self.rows, self._viol
-        np.matmul(self.mass, x, out=rows[:NQ])
-        rows[NQ:] = x
-        np.subtract(self.lower, rows, out=viol)
-        np.maximum(viol, rows - self.upper, out=viol)
-        return bool(viol.max() <= 0.0)
+        return kernels.satisfies(self.mass, x, self.lower, self.upper, self.rows)
 
     def unconstrained_solution(self) -> np.ndarray:
         """argmin 1/2 x^T P x + q^T x = -P^-1 q (P must be positive definite)."""
-        # P = C C^T, x = -C^-T C^-1 q (trtri + products: no multithreaded trsm, see context.py)
-        c, info = lapack.dpotrf(self.P, lower=1, clean=1)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"QP Hessian not positive definite (dpotrf info {info})")
-        c_inv, info = lapack.dtrtri(c, lower=1)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"dtrtri info {info}")
-        x = c_inv.T @ (c_inv @ self.q)
-        x *= -1.0
+        x = np.empty(NQ)
+        if not kernels.unconstrained_solution(self.P, self.q, x, self.work):
+            raise np.linalg.LinAlgError("QP Hessian not positive definite")
         return x
 
     def dense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

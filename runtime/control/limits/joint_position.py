@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from runtime.control import kernels
 from runtime.control.context import ControlContext
 from runtime.control.limits.limit import Limit
 from runtime.control.problem import RowSpace
@@ -69,72 +70,26 @@ class JointPositionLimit(Limit):
         self.braking = np.broadcast_to(np.asarray(braking_acceleration, float), (NQ,)).copy()
         if np.any(self.braking <= 0.0):
             raise ValueError("braking_acceleration must be > 0")
-        # Rows 0-6: the upper limit in (q, v); rows 7-13: the lower limit mirrored (-q, -v).
-        self._limit = np.concatenate([hi, -lo])
-        self._brake = np.concatenate([self.braking, self.braking])
-        self._neg_brake = -self._brake
-        self._tiny = np.finfo(float).tiny
-        self._gap, self._vel, self._b, self._c, self._s, self._root, self._step, self._tmp = (
-            np.zeros(2 * NQ) for _ in range(8)
-        )
+        #: q bounds after the margins (rad); `skip_vmax`: the shortcut's velocity limits
+        #: (rad/s), empty when the shortcut is off.
+        self.upper_limit = hi.copy()
+        self.lower_limit = lo.copy()
         if velocity_limits is None:
-            self._skip_vmax: np.ndarray | None = None
+            self.skip_vmax = np.zeros(0)  # no shortcut
         else:
-            vmax = np.broadcast_to(np.asarray(velocity_limits, dtype=float), (NQ,))
-            self._skip_vmax = np.concatenate([vmax, vmax])
-            self._skip_const = self._skip_vmax**2 / (2.0 * self._brake)
-        self._pos = np.zeros(2 * NQ, dtype=bool)
-        self._bad = np.zeros(2 * NQ, dtype=bool)
+            self.skip_vmax = np.broadcast_to(np.asarray(velocity_limits, float), (NQ,)).copy()
 
     def compute_bounds(self, ctx: ControlContext) -> None:
         if ctx.state is None:
             raise RuntimeError("no state")
-        dt = ctx.dt
-        q, v = ctx.state.q, ctx.state.dq
-        n = NQ
-        gap, vel, b, c, s = self._gap, self._vel, self._b, self._c, self._s
-        root, step, tmp = self._root, self._step, self._tmp
-        np.subtract(self._limit[:n], q, out=gap[:n])  # distance to the limit, rad
-        np.add(self._limit[n:], q, out=gap[n:])
-        vel[:n] = v  # velocity toward the limit, rad/s
-        np.negative(v, out=vel[n:])
-        if self._skip_vmax is not None:
-            np.add(vel, self._skip_vmax, out=tmp)
-            tmp *= 0.5 * dt
-            tmp += self._skip_const
-            if bool((gap >= tmp).all()):
-                self.upper.fill(np.inf)
-                self.lower.fill(-np.inf)
-                return
-        # (1): a <= 2 (gap - dt v) / dt^2
-        np.multiply(vel, dt, out=step)
-        np.subtract(gap, step, out=step)
-        step *= 2.0 / (dt * dt)
-        # (2): a^2 + b a + c <= 0, b = a_brake + 2 v / dt, c = v^2 / dt^2 - a_brake * (1)
-        np.multiply(vel, 2.0 / dt, out=b)
-        b += self._brake
-        np.multiply(vel, vel, out=c)
-        c *= 1.0 / (dt * dt)
-        np.multiply(self._brake, step, out=tmp)
-        c -= tmp
-        np.multiply(b, b, out=s)  # discriminant b^2 - 4c
-        np.multiply(c, 4.0, out=tmp)
-        s -= tmp
-        np.less(s, 0.0, out=self._bad)  # not viable: cannot stop in time
-        np.maximum(s, 0.0, out=s)
-        np.sqrt(s, out=s)
-        # Upper root (-b + s) / 2, written as -2c / (b + s) where b > 0 (no cancellation).
-        np.subtract(s, b, out=root)
-        root *= 0.5
-        np.abs(b, out=tmp)
-        tmp += s
-        tmp += self._tiny
-        np.divide(c, tmp, out=tmp)
-        tmp *= -2.0
-        np.greater(b, 0.0, out=self._pos)
-        np.copyto(root, tmp, where=self._pos)
-        np.minimum(root, step, out=root)
-        np.copyto(root, self._neg_brake, where=self._bad)
-        np.maximum(root, self._neg_brake, out=root)
-        np.copyto(self.upper, root[:n])
-        np.negative(root[n:], out=self.lower)
+        kernels.position_bounds(
+            ctx.state.q,
+            ctx.state.dq,
+            self.upper_limit,
+            self.lower_limit,
+            self.braking,
+            ctx.dt,
+            self.skip_vmax,
+            self.lower,
+            self.upper,
+        )

@@ -31,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from runtime.control import kernels
 from runtime.control.context import ControlContext
 from runtime.control.limits.limit import Limit
 from runtime.control.limits.torque_rate import DEFAULT_TORQUE_RATE
@@ -72,37 +73,23 @@ class JointVelocityLimit(Limit):
         self.limits = limits.copy()
         self.scale = float(scale)
         self.jerk_fraction = float(jerk_fraction)
-        # Row 0: toward +v_lim; row 1: toward -v_lim (mirrored, v -> -v).
-        self._vlim = scale * limits
-        self._rate = rate.copy()
-        self._half_f = self.jerk_fraction / 2.0
-        self._neg_brake = -braking
-        self._absm = np.zeros((NQ, NQ))
-        self._w, self._coef = np.zeros(NQ), np.zeros(NQ)
-        self._g, self._s = np.zeros((2, NQ)), np.zeros((2, NQ))
+        #: scale * v_max (rad/s), the torque rate (Nm/s), f / 2, a_brake (rad/s^2).
+        self.v_lim = scale * limits
+        self.rate = rate.copy()
+        self.half_fraction = self.jerk_fraction / 2.0
+        self.braking = braking.copy()
 
     def compute_bounds(self, ctx: ControlContext) -> None:
         if ctx.state is None:
             raise RuntimeError("no state")
-        dt, mass, v = ctx.dt, ctx.state.mass, ctx.state.dq
-        g, s, w, coef = self._g, self._s, self._w, self._coef
-        # headroom g (rad/s): row 0 v_lim - v, row 1 v_lim + v
-        np.subtract(self._vlim, v, out=g[0])
-        np.add(self._vlim, v, out=g[1])
-        # jerk j_k = f alpha w_k, w = r / diag(M), alpha = 1 / max_i (|M| w)_i / r_i
-        np.divide(self._rate, np.diagonal(mass), out=w)
-        np.abs(mass, out=self._absm)
-        np.matmul(self._absm, w, out=coef)
-        coef /= self._rate
-        np.multiply(w, self._half_f / float(coef.max()), out=coef)  # j / 2
-        # bound = max(2 g / (dt + sqrt(dt^2 + 2 max(g, 0) / j)), -a_brake)
-        np.maximum(g, 0.0, out=s)
-        s /= coef
-        s += dt * dt
-        np.sqrt(s, out=s)
-        s += dt
-        np.divide(g, s, out=s)
-        s *= 2.0
-        np.maximum(s, self._neg_brake, out=s)
-        np.copyto(self.upper, s[0])
-        np.negative(s[1], out=self.lower)
+        kernels.velocity_bounds(
+            ctx.state.mass,
+            ctx.state.dq,
+            self.v_lim,
+            self.rate,
+            self.half_fraction,
+            self.braking,
+            ctx.dt,
+            self.lower,
+            self.upper,
+        )

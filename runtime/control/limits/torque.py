@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from runtime.control import kernels
 from runtime.control.context import ControlContext
 from runtime.control.limits.limit import Limit
 from runtime.control.problem import RowSpace
@@ -28,5 +29,4 @@ class TorqueLimit(Limit):
             raise ValueError("torque limits must be > 0")
 
     def compute_bounds(self, ctx: ControlContext) -> None:
-        np.subtract(-self.limits, ctx.h, out=self.lower)
-        np.subtract(self.limits, ctx.h, out=self.upper)
+        kernels.torque_bounds(self.limits, ctx.h, self.lower, self.upper)

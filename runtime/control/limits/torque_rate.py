@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from runtime.control import kernels
 from runtime.control.context import ControlContext
 from runtime.control.limits.limit import Limit
 from runtime.control.problem import RowSpace
@@ -31,14 +32,10 @@ class TorqueRateLimit(Limit):
         self.rate = np.broadcast_to(np.asarray(rate, dtype=float), (NQ,)).copy()
         if np.any(self.rate <= 0.0):
             raise ValueError("torque rate must be > 0")
-        self._step = np.zeros(NQ)
 
     def compute_bounds(self, ctx: ControlContext) -> None:
         if ctx.tau_prev is None:
             self.lower.fill(-np.inf)
             self.upper.fill(np.inf)
             return
-        np.multiply(self.rate, ctx.dt, out=self._step)
-        np.subtract(ctx.tau_prev, ctx.h, out=self.upper)
-        np.subtract(self.upper, self._step, out=self.lower)
-        self.upper += self._step
+        kernels.torque_rate_bounds(self.rate, ctx.dt, ctx.tau_prev, ctx.h, self.lower, self.upper)

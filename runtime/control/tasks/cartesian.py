@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from runtime.control import kernels
 from runtime.control.context import ControlContext
 from runtime.control.impedance import ImpedanceTarget, impedance_wrench
 from runtime.control.problem import QPProblem
@@ -41,9 +42,6 @@ class CartesianImpedanceTask(Task):
         self.target: ImpedanceTarget | None = None
         self.wrench = np.zeros(6)
         self.error = np.zeros(6)
-        self._jtf = np.zeros(7)
-        self._h = np.zeros((7, 7))
-        self._work = (np.zeros(6), np.zeros(6), np.zeros(6))
 
     def set_target(self, target: ImpedanceTarget) -> None:
         self.target = target
@@ -51,20 +49,13 @@ class CartesianImpedanceTask(Task):
     def add_cost(self, ctx: ControlContext, qp: QPProblem) -> None:
         if self.target is None or ctx.state is None:
             raise RuntimeError("CartesianImpedanceTask needs a target and a state")
-        impedance_wrench(
-            ctx.state, self.target, out=self.wrench, error_out=self.error, work=self._work
+        impedance_wrench(ctx.state, self.target, out=self.wrench, error_out=self.error)
+        kernels.add_cartesian_cost(
+            ctx.task_inertia, ctx.state.jac, self.wrench, self.weight, qp.P, qp.q
         )
-        np.matmul(ctx.state.jac.T, self.wrench, out=self._jtf)
-        if self.weight == 1.0:
-            qp.P += ctx.task_inertia
-        else:
-            np.multiply(ctx.task_inertia, self.weight, out=self._h)
-            qp.P += self._h
-            self._jtf *= self.weight
-        qp.q -= self._jtf
 
     def desired_acceleration(self, ctx: ControlContext) -> np.ndarray:
         """a_des = Lambda^-1 F + dJ dq (6,): m/s^2 and rad/s^2, world frame (for diagnostics)."""
-        if ctx.state is None:
-            raise RuntimeError("no state")
+        if ctx.state is None or ctx.state.djac_dq is None:
+            raise RuntimeError("no state, or a state without dJ/dt dq")
         return ctx.b_mat.T @ (ctx.b_mat @ self.wrench) + ctx.state.djac_dq

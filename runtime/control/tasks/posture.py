@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from runtime.control import kernels
 from runtime.control.context import ControlContext
 from runtime.control.impedance import ImpedanceTarget, nullspace_torque
 from runtime.control.problem import QPProblem
@@ -36,8 +37,6 @@ class PostureTask(Task):
         self.weight = float(weight)
         self.target: ImpedanceTarget | None = None
         self.torque = np.zeros(7)
-        self._h = np.zeros((7, 7))
-        self._c = np.zeros(7)
 
     def set_target(self, target: ImpedanceTarget) -> None:
         self.target = target
@@ -45,15 +44,15 @@ class PostureTask(Task):
     def add_cost(self, ctx: ControlContext, qp: QPProblem) -> None:
         if self.target is None or ctx.state is None:
             raise RuntimeError("PostureTask needs a target and a state")
-        w = self.weight
         nullspace_torque(ctx.state, self.target, out=self.torque)
-        # H = w (M - G G^T)
-        np.subtract(ctx.state.mass, ctx.task_inertia, out=self._h)
-        self._h *= w
-        qp.P += self._h
-        # c = -w (tau_ns - G Q^T L^-1 tau_ns)
-        s = ctx.solve_chol(self.torque)
-        np.matmul(ctx.g_mat, ctx.q_mat.T @ s, out=self._c)
-        np.subtract(self._c, self.torque, out=self._c)
-        self._c *= w
-        qp.q += self._c
+        kernels.add_posture_cost(
+            ctx.state.mass,
+            ctx.task_inertia,
+            ctx.chol_inv,
+            ctx.q_mat,
+            ctx.g_mat,
+            self.torque,
+            self.weight,
+            qp.P,
+            qp.q,
+        )

@@ -7,6 +7,7 @@ size eps / (w lambda_min(M)) (lambda_min(M) >= 0.1 kg m^2 with the iiwa's armatu
 
 from __future__ import annotations
 
+from runtime.control import kernels
 from runtime.control.context import ControlContext
 from runtime.control.problem import QPProblem
 from runtime.control.tasks.task import Task
@@ -24,4 +25,4 @@ class RegularizationTask(Task):
 
     def add_cost(self, ctx: ControlContext, qp: QPProblem) -> None:
         if self.epsilon:
-            qp.P.flat[:: qp.n + 1] += self.epsilon
+            kernels.add_regularization(self.epsilon, qp.P)

@@ -1,0 +1,86 @@
+"""The controller's model is the simulated one: pinocchio and MuJoCo load the same MJCF and
+agree on the dynamics, and the state the episode loop reads from MuJoCo equals pinocchio's."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from runtime.mujoco_state import MujocoStateReader
+from runtime.robot import (
+    HOME,
+    IIWA14_XML,
+    NQ,
+    POSITION_LIMITS,
+    TORQUE_LIMITS,
+    VELOCITY_LIMITS,
+    RobotModel,
+)
+from runtime.scene import build_scene
+from runtime.world import sample_world
+from skilang.compiler import compile_file
+
+ROOT = Path(__file__).resolve().parent.parent
+TOL = 1e-8
+
+
+def random_states(rng: np.random.Generator, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    return [
+        (rng.uniform(-0.95, 0.95, NQ) * POSITION_LIMITS, rng.uniform(-1, 1, NQ) * VELOCITY_LIMITS)
+        for _ in range(n)
+    ]
+
+
+def test_mjcf_carries_the_iiwa_limits() -> None:
+    model = mujoco.MjModel.from_xml_path(str(IIWA14_XML))
+    assert model.nu == NQ and model.nq == NQ
+    assert model.jnt_range[:, 1] == pytest.approx(POSITION_LIMITS)
+    assert model.actuator_ctrlrange[:, 1] == pytest.approx(TORQUE_LIMITS)
+    assert all(model.actuator_gainprm[i, 0] == 1.0 for i in range(NQ))  # torque motors
+
+
+def test_pinocchio_dynamics_equal_mujoco() -> None:
+    """M, the flange Jacobian and the bias forces agree to 1e-8 on 200 random states."""
+    model = mujoco.MjModel.from_xml_path(str(IIWA14_XML))
+    data = mujoco.MjData(model)
+    robot = RobotModel()
+    site = model.site("flange").id
+    full = np.zeros((NQ, NQ))
+    jacp, jacr = np.zeros((3, NQ)), np.zeros((3, NQ))
+    for q, dq in random_states(np.random.default_rng(0), 200):
+        data.qpos[:], data.qvel[:] = q, dq
+        mujoco.mj_forward(model, data)
+        mujoco.mj_fullM(model, data, full)
+        mujoco.mj_jacSite(model, data, jacp, jacr, site)
+        state = robot.state(q, dq)
+        assert np.abs(state.mass - full).max() <= TOL
+        assert np.abs(state.jac - np.vstack([jacp, jacr])).max() <= TOL
+        assert np.abs(state.bias - data.qfrc_bias).max() <= TOL
+        assert np.abs(state.position - data.site_xpos[site]).max() <= TOL
+        assert np.abs(state.rotation - data.site_xmat[site].reshape(3, 3)).max() <= TOL
+
+
+@pytest.mark.parametrize("task", ["peg_in_hole", "push"])
+def test_state_read_from_mujoco_equals_pinocchio(task: str) -> None:
+    """In a task's scene (tool tip offset, free objects after the arm's dofs) the state the loop
+    reads between mj_step1 and mj_step2 is pinocchio's state of the same (q, dq)."""
+    compiled = compile_file(str(ROOT / "tasks" / f"{task}.sk"))
+    assert compiled.task is not None
+    world = sample_world(compiled.task, 0, 0)
+    scene = build_scene(compiled.task, world)
+    model, data = scene.model, scene.data
+    reader = MujocoStateReader(model, data, scene.tool_site, jacobian_derivative=True)
+    robot = RobotModel(tool_offset=scene.tool_offset)
+    assert scene.tool_offset > 0.0
+    for q, dq in random_states(np.random.default_rng(1), 50):
+        data.qpos[:NQ], data.qvel[:NQ] = q, dq
+        mujoco.mj_step1(model, data)
+        got, want = reader.read(), robot.state(q, dq)
+        for name in ("q", "dq", "position", "rotation", "jac", "mass", "bias", "djac_dq"):
+            assert np.abs(getattr(got, name) - getattr(want, name)).max() <= TOL, name
+    data.qpos[:NQ] = HOME
+    mujoco.mj_forward(model, data)
+    assert reader.read().position == pytest.approx(robot.state(HOME, np.zeros(NQ)).position)
