@@ -32,6 +32,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="set a learnable parameter, e.g. peg_insertion.radius=12mm (repeatable; "
         "a value without a unit is in SI units)",
     )
+    r.add_argument(
+        "--policy",
+        metavar="DIR#K",
+        default=None,
+        help="run Pareto solution K of the learning run in DIR (see skilang pareto); --set "
+        "values override its parameters",
+    )
     r.add_argument("--seed", type=int, default=0, help="seed of the worlds (default 0)")
     r.add_argument("--worlds", type=int, default=1, metavar="N", help="worlds to run")
     r.add_argument(
@@ -79,9 +86,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from runtime.runner import RunError, run_task
 
     try:
+        settings = [parse_setting(s) for s in args.set]
+        if args.policy is not None:
+            from runtime.learning.cli import policy_parameters
+
+            given = {name for name, _, _ in settings}
+            chosen = policy_parameters(args.policy)
+            settings = [(k, float(v), None) for k, v in chosen.items() if k not in given] + settings
         report = run_task(
             args.file,
-            settings=[parse_setting(s) for s in args.set],
+            settings=settings,
             seed=args.seed,
             worlds=args.worlds,
             starts=args.starts,
@@ -89,7 +103,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             video=args.video,
             progress=None if args.json else sys.stderr,
         )
-    except (ValueError, RunError) as exc:
+    except (ValueError, OSError, RunError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     if report is None:

@@ -1,0 +1,115 @@
+"""Which optimiser back end learns best on our real tasks: the measurement behind the default.
+
+    python benchmarks/optimizer_bench.py [--tasks peg_in_hole push] [--seeds 0 1 2]
+        [--optimizers random optuna hypermapper] [--evaluations 100 60] [--worlds 3]
+
+Runs every back end on every task with the same budget, worlds and seeds (real episodes, the
+real optimisers), then reports per task the hypervolume after 25, 50, 60 and 100 evaluations
+(median over the seeds, against one reference point per task: the worst loss of every run of
+that task plus 10 % of the range, so all back ends are measured alike) and the optimiser's
+seconds per evaluation. Every back end starts from the same prior initial design of
+`--initial` evaluations. Results go to `--out` (runs and results.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from runtime.learning.loop import learn
+from runtime.learning.pareto import reference_point
+from runtime.learning.records import RunDirectory
+from runtime.learning.space import SearchSpace
+from runtime.learning.summary import front_of, hypervolume_curve, loss_matrix
+from skilang.compiler import compile_file
+
+ROOT = Path(__file__).resolve().parent.parent
+CHECKPOINTS = (25, 50, 60, 100)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tasks", nargs="+", default=["peg_in_hole", "push"])
+    ap.add_argument("--optimizers", nargs="+", default=["random", "optuna", "hypermapper"])
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    ap.add_argument("--evaluations", nargs="+", type=int, default=[100, 60], help="budget per task")
+    ap.add_argument("--worlds", type=int, default=3)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--initial", type=int, default=10, help="prior initial design, all back ends")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "optimizers")
+    args = ap.parse_args()
+    budgets = dict(zip(args.tasks, args.evaluations + args.evaluations[-1:] * 9, strict=False))
+    results: dict[str, dict[str, object]] = {}
+    for task in args.tasks:
+        compiled = compile_file(str(ROOT / "tasks" / f"{task}.sk"))
+        assert compiled.scenario is not None
+        objectives = compiled.scenario.objectives
+        space = SearchSpace(compiled.scenario.parameters)
+        names = [o.name for o in objectives]
+        runs: dict[tuple[str, int], list] = {}
+        timing: dict[tuple[str, int], float] = {}
+        for optimizer in args.optimizers:
+            for seed in args.seeds:
+                out = args.out / task / f"{optimizer}-{seed}"
+                directory = RunDirectory(out, space, names)
+                done = len(directory.read()) if directory.evaluations_path.exists() else 0
+                if done < budgets[task]:
+                    print(f"{task} {optimizer} seed {seed}: running", file=sys.stderr)
+                    learn(
+                        str(ROOT / "tasks" / f"{task}.sk"),
+                        out=None if done else out,
+                        resume=out if done else None,
+                        evaluations=budgets[task],
+                        worlds=args.worlds,
+                        workers=args.workers,
+                        seed=seed,
+                        optimizer=optimizer,
+                        options={"initial_samples": args.initial},
+                    )
+                rows = directory.read()
+                runs[optimizer, seed] = [ev for ev, _ in rows]
+                timing[optimizer, seed] = sum(t for _, t in rows) / max(len(rows), 1)
+        every = np.vstack([loss_matrix(evs, objectives) for evs in runs.values()])
+        ref = reference_point(every)
+        table: dict[str, object] = {"reference_losses": ref.tolist(), "budget": budgets[task]}
+        for optimizer in args.optimizers:
+            curves = [hypervolume_curve(runs[optimizer, s], objectives, ref) for s in args.seeds]
+            row: dict[str, object] = {}
+            for k in CHECKPOINTS:
+                if k <= budgets[task]:
+                    row[f"hv@{k}"] = statistics.median(c[k - 1] for c in curves if len(c) >= k)
+            row["per_seed_final"] = [c[-1] for c in curves]
+            row["optimizer_s_per_eval"] = statistics.median(
+                timing[optimizer, s] for s in args.seeds
+            )
+            row["front_has_full_success"] = [
+                any(
+                    e.success_rate == 1.0
+                    for e in front_of(runs[optimizer, s], objectives).evaluations
+                )
+                for s in args.seeds
+            ]
+            table[optimizer] = row
+        results[task] = table
+        print(f"\n{task} (budget {budgets[task]}, {args.worlds} worlds, seeds {args.seeds})")
+        cols = [f"hv@{k}" for k in CHECKPOINTS if k <= budgets[task]]
+        print(f"  {'optimizer':<12}" + "".join(f"{c:>12}" for c in cols) + f"{'opt s/eval':>12}")
+        for optimizer in args.optimizers:
+            row = table[optimizer]  # type: ignore[assignment]
+            print(
+                f"  {optimizer:<12}"
+                + "".join(f"{row[c]:>12.4g}" for c in cols)  # type: ignore[index]
+                + f"{row['optimizer_s_per_eval']:>12.4f}"  # type: ignore[index]
+            )
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "results.json").write_text(json.dumps(results, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

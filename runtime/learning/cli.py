@@ -1,0 +1,148 @@
+"""`skilang learn` and `skilang pareto` (registered through the `skilang.commands` group)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def register_learn(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "learn",
+        help="learn a task's parameters in simulation (multi-objective BO, Pareto front)",
+        description="Compile FILE and tune its learnable parameters over randomised simulated "
+        "worlds with multi-objective Bayesian optimisation; writes a run directory with every "
+        "evaluation, the Pareto front, a summary and plots. Defaults come from the task's learn "
+        "block.",
+    )
+    p.add_argument("file", metavar="FILE", nargs="?", help="the task (not with --resume)")
+    p.add_argument("--evaluations", type=int, metavar="N", help="evaluation budget (total)")
+    p.add_argument("--worlds", type=int, metavar="W", help="randomised worlds per evaluation")
+    p.add_argument(
+        "--workers", type=int, metavar="K", help="parallel evaluations (default: the cores)"
+    )
+    p.add_argument("--seed", type=int, metavar="S", help="seed of worlds and optimiser")
+    p.add_argument(
+        "--optimizer",
+        choices=("hypermapper", "optuna", "random", "default"),
+        help="optimiser back end (default: the task's learn block)",
+    )
+    p.add_argument("--episode", type=float, metavar="S", help="episode length in s")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--out", type=Path, metavar="DIR", help="run directory to create")
+    where.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR")
+    shown = p.add_mutually_exclusive_group()
+    shown.add_argument("--quiet", action="store_true", help="no progress display")
+    shown.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=_cmd_learn)
+
+
+def register_pareto(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "pareto",
+        help="list the Pareto front of a learning run",
+        description="List the Pareto front of the run in DIR: for each solution its rank K "
+        "(what `skilang run FILE --policy DIR#K` runs), parameter values and objectives.",
+    )
+    p.add_argument("dir", metavar="DIR", type=Path)
+    p.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    p.set_defaults(func=_cmd_pareto)
+
+
+def _cmd_learn(args: argparse.Namespace) -> int:
+    import gc
+
+    gc.enable()  # a long-running command (the console script starts with the collector off)
+    from runtime.learning.display import ProgressDisplay
+    from runtime.learning.loop import LearnError, learn
+
+    if args.resume is None and args.file is None:
+        print("error: give a task FILE, or --resume DIR", file=sys.stderr)
+        return 2
+    if args.resume is not None and args.file is not None:
+        print("error: --resume continues the run's own task: drop FILE", file=sys.stderr)
+        return 2
+    display = None if (args.quiet or args.json) else ProgressDisplay()
+    try:
+        if display is not None:
+            display.start()
+        result = learn(
+            args.file,
+            out=args.out,
+            resume=args.resume,
+            evaluations=args.evaluations,
+            worlds=args.worlds,
+            workers=args.workers,
+            seed=args.seed,
+            optimizer=args.optimizer,
+            episode_s=args.episode,
+            on_progress=display.update if display is not None else None,
+        )
+    except LearnError as exc:
+        if display is not None:
+            display.stop()
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        if display is not None:
+            display.stop()
+        print("interrupted: continue with --resume", file=sys.stderr)
+        return 130
+    if display is not None:
+        display.stop()
+    if args.json:
+        print(json.dumps({"run": str(result.path), **result.summary}, indent=2))
+    elif not args.quiet:
+        _print_front(result.summary, sys.stdout)
+        print(f"run directory: {result.path}")
+    return 0
+
+
+def _print_front(summary: dict[str, Any], out: Any) -> None:
+    objectives = [o["name"] for o in summary["objectives"]]
+    front = summary["front"]
+    print(f"Pareto front: {len(front)} of {summary['evaluations']} evaluations", file=out)
+    for item in front:
+        params = ", ".join(f"{k}={v:.4g}" for k, v in item["params"].items())
+        values = ", ".join(
+            f"{n}={item['objectives'][n]:.4g}" if item["objectives"][n] is not None else f"{n}=nan"
+            for n in objectives
+        )
+        print(
+            f"  #{item['rank']:<3} eval {item['id']:<4} {values}  "
+            f"success {item['success_rate'] * 100:.0f} %  {params}",
+            file=out,
+        )
+
+
+def _cmd_pareto(args: argparse.Namespace) -> int:
+    path = args.dir / "summary.json"
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        print(f"error: {path}: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps({"front": summary["front"], "objectives": summary["objectives"]}))
+    else:
+        _print_front(summary, sys.stdout)
+    return 0
+
+
+def policy_parameters(spec: str) -> dict[str, Any]:
+    """`DIR#K` -> the parameters (SI) of Pareto solution K of the run in DIR."""
+    if "#" not in spec:
+        raise ValueError(f"--policy {spec!r}: expected DIR#K (K: a rank from skilang pareto)")
+    folder, rank = spec.rsplit("#", 1)
+    summary = json.loads((Path(folder) / "summary.json").read_text())
+    front = summary["front"]
+    try:
+        k = int(rank)
+        return dict(front[k]["params"])
+    except (ValueError, IndexError):
+        raise ValueError(
+            f"--policy {spec!r}: the front of {folder} has solutions 0..{len(front) - 1}"
+        ) from None

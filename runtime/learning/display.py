@@ -1,0 +1,53 @@
+"""The live progress display of `skilang learn` (rich, on stderr)."""
+
+from __future__ import annotations
+
+import sys
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from runtime.learning.loop import Progress as LoopProgress
+
+
+def _eta(seconds: float | None) -> str:
+    if seconds is None:
+        return "eta -"
+    m, s = divmod(int(seconds), 60)
+    h, m = divmod(m, 60)
+    return f"eta {h:d}:{m:02d}:{s:02d}"
+
+
+class ProgressDisplay:
+    def __init__(self) -> None:
+        self.console = Console(file=sys.stderr)
+        self.progress = Progress(
+            TextColumn("learning"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TextColumn("{task.fields[eta]}"),
+            TextColumn("{task.fields[info]}"),
+            console=self.console,
+            transient=False,
+        )
+        self.task = self.progress.add_task("learn", total=None, eta="", info="starting")
+
+    def start(self) -> None:
+        self.progress.start()
+
+    def stop(self) -> None:
+        self.progress.stop()
+
+    def update(self, p: LoopProgress) -> None:
+        best = "  ".join(f"{k} {v:.4g}" for k, v in p.best.items())
+        last = ""
+        if p.last is not None:
+            last = f"  last: {p.last.successes}/{len(p.last.worlds)} ok"
+        self.progress.update(
+            self.task,
+            total=p.budget,
+            completed=p.done,
+            eta=_eta(p.eta_s),
+            info=f"best {best}  front {p.front_size}{last}",
+        )

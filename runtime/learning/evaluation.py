@@ -1,0 +1,125 @@
+"""One evaluation: the same parameters in W randomised worlds, each an episode in simulation.
+
+Worlds are drawn from the task's randomize block with the run's seed: evaluation k uses world
+indices k*W ... k*W + W-1 (fresh worlds every evaluation, reproducible from the seed) and the
+known start configurations (the unknown ones are kept for `skilang evaluate`). An episode that
+raises is recorded as an "error" world, never lost; an evaluation with no usable world has NaN
+objectives and its error text.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from dataclasses import dataclass, field
+from typing import Any
+
+from runtime.control_adapter import make_controller
+from runtime.episode import Rates, run_episode
+from runtime.learning.objectives import episode_objectives, mean_objectives
+from runtime.learning.space import Params
+from runtime.world import StartSet, sample_world
+from skilang.bt.spec import TreeSpec
+from skilang.model import TaskModel
+from skilang.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Everything a worker needs, picklable: the compiled task and the run's settings."""
+
+    task: TaskModel
+    tree: TreeSpec
+    scenario: Scenario
+    seed: int
+    worlds: int
+    horizon_s: float
+    starts: StartSet = "known"
+    fixed: dict[str, Any] = field(default_factory=dict)  # parameters held fixed (SI)
+
+    @property
+    def objective_names(self) -> list[str]:
+        return [o.name for o in self.scenario.objectives]
+
+
+@dataclass(frozen=True)
+class Request:
+    id: int
+    params: Params
+
+
+@dataclass
+class WorldOutcome:
+    index: int
+    status: str  # success | failure | timeout | unstable | error
+    success: bool
+    objectives: dict[str, float]
+    sim_s: float
+    message: str = ""
+
+
+@dataclass
+class Evaluation:
+    """A completed evaluation (what evaluations.csv records)."""
+
+    id: int
+    params: Params
+    objectives: dict[str, float]
+    worlds: list[WorldOutcome]
+    wall_s: float
+    sim_s: float
+    error: str = ""
+
+    @property
+    def successes(self) -> int:
+        return sum(1 for w in self.worlds if w.success)
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / len(self.worlds) if self.worlds else 0.0
+
+
+def evaluate(problem: Problem, request: Request) -> Evaluation:
+    """Runs `request.params` in the problem's W worlds for evaluation `request.id`."""
+    t0 = time.perf_counter()
+    rates = Rates()
+    params = {**problem.fixed, **request.params}
+    outcomes: list[WorldOutcome] = []
+    for w in range(problem.worlds):
+        index = request.id * problem.worlds + w
+        world = sample_world(problem.task, problem.seed, index, problem.starts)
+        try:
+            result = run_episode(
+                problem.task,
+                problem.tree,
+                world,
+                make_controller,
+                params,
+                problem.horizon_s,
+                rates,
+            )
+            values = episode_objectives(
+                problem.task,
+                problem.scenario.objectives,
+                result,
+                problem.horizon_s,
+                rates.control_dt,
+            )
+            outcomes.append(
+                WorldOutcome(index, result.status, result.success, values, result.duration_s)
+            )
+        except Exception as exc:  # a failing episode is recorded, not raised
+            message = f"{type(exc).__name__}: {exc}"
+            outcomes.append(WorldOutcome(index, "error", False, {}, 0.0, message))
+            traceback.print_exc()
+    objectives = mean_objectives([o.objectives for o in outcomes], problem.objective_names)
+    errors = [o.message for o in outcomes if o.status == "error"]
+    return Evaluation(
+        id=request.id,
+        params=dict(request.params),
+        objectives=objectives,
+        worlds=outcomes,
+        wall_s=time.perf_counter() - t0,
+        sim_s=sum(o.sim_s for o in outcomes),
+        error="; ".join(errors) if len(errors) == len(outcomes) else "",
+    )

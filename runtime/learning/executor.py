@@ -1,0 +1,88 @@
+"""Where evaluations run: a small interface, a local process pool, and an in-process executor.
+
+`Executor.submit(request) -> Future[Evaluation]`; the learning loop waits on the futures as they
+complete. A distributed engine (issue 7: Ray) plugs in by returning futures of its own. The
+pool's workers receive the `Problem` once (initializer), not with every request.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from concurrent.futures import Future, ProcessPoolExecutor
+from typing import Protocol
+
+from runtime.learning.evaluation import Evaluation, Problem, Request, evaluate
+
+
+class Executor(Protocol):
+    workers: int
+
+    def submit(self, request: Request) -> Future[Evaluation]: ...
+
+    def shutdown(self) -> None: ...
+
+
+_PROBLEM: Problem | None = None
+
+
+def _init_worker(problem: Problem) -> None:
+    global _PROBLEM
+    _PROBLEM = problem
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
+def _run(request: Request) -> Evaluation:
+    assert _PROBLEM is not None, "worker not initialised"
+    return evaluate(_PROBLEM, request)
+
+
+class ProcessExecutor:
+    """`workers` processes on this machine (forkserver: workers never inherit the parent's
+    threads or open files, and start in ~0.1 s once the server is up)."""
+
+    def __init__(self, problem: Problem, workers: int) -> None:
+        self.problem = problem
+        self.workers = max(1, workers)
+        self._pool = self._start()
+
+    def _start(self) -> ProcessPoolExecutor:
+        method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else None
+        context = multiprocessing.get_context(method)
+        return ProcessPoolExecutor(
+            max_workers=self.workers,
+            mp_context=context,
+            initializer=_init_worker,
+            initargs=(self.problem,),
+        )
+
+    def submit(self, request: Request) -> Future[Evaluation]:
+        return self._pool.submit(_run, request)
+
+    def restart(self) -> None:
+        """A fresh pool after a worker died (BrokenProcessPool)."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._pool = self._start()
+
+    def shutdown(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class InlineExecutor:
+    """Runs each evaluation in this process when submitted (one worker; tests, debugging)."""
+
+    workers = 1
+
+    def __init__(self, problem: Problem) -> None:
+        self.problem = problem
+
+    def submit(self, request: Request) -> Future[Evaluation]:
+        future: Future[Evaluation] = Future()
+        try:
+            future.set_result(evaluate(self.problem, request))
+        except BaseException as exc:  # recorded by the loop like a worker's failure
+            future.set_exception(exc)
+        return future
+
+    def shutdown(self) -> None:
+        pass

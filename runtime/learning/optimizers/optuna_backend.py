@@ -1,0 +1,113 @@
+"""`optuna`: Optuna's multi-objective samplers through its ask-and-tell interface.
+
+`sampler`: `tpe` (TPESampler(multivariate=True), the default), `gp` (GPSampler; needs the
+optional `torch` package) or `nsga2`. The prior initial design is enqueued as fixed trials;
+the sampler's own random start-up is set to the same size, so its model starts right after.
+Resumed results are added as completed trials.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import optuna
+from optuna.distributions import (
+    BaseDistribution,
+    CategoricalDistribution,
+    FloatDistribution,
+    IntDistribution,
+)
+
+from runtime.learning.optimizers.base import Losses, Optimizer, Suggestion
+from runtime.learning.space import Params, SearchSpace
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+
+def _distributions(space: SearchSpace) -> dict[str, BaseDistribution]:
+    out: dict[str, BaseDistribution] = {}
+    for p in space.parameters:
+        if p.type == "choice":
+            out[p.name] = CategoricalDistribution(list(p.choices))
+        elif p.type == "int":
+            assert p.low is not None and p.high is not None
+            out[p.name] = IntDistribution(int(p.low), int(p.high))
+        else:
+            assert p.low is not None and p.high is not None
+            out[p.name] = FloatDistribution(p.low, p.high)
+    return out
+
+
+def make_sampler(kind: str, seed: int, startup: int) -> optuna.samplers.BaseSampler:
+    if kind == "tpe":
+        return optuna.samplers.TPESampler(
+            multivariate=True, seed=seed, n_startup_trials=max(startup, 1)
+        )
+    if kind == "gp":
+        try:
+            import torch  # noqa: F401  # GPSampler needs it; say so before a deep ImportError
+        except ImportError as exc:
+            raise RuntimeError(
+                "optuna's GPSampler needs PyTorch: pip install torch (or use sampler tpe)"
+            ) from exc
+        return optuna.samplers.GPSampler(seed=seed, n_startup_trials=max(startup, 1))
+    if kind == "nsga2":
+        return optuna.samplers.NSGAIISampler(seed=seed)
+    raise ValueError(f"unknown optuna sampler '{kind}' (tpe, gp, nsga2)")
+
+
+class OptunaOptimizer(Optimizer):
+    name = "optuna"
+
+    def __init__(
+        self,
+        space: SearchSpace,
+        n_objectives: int,
+        seed: int,
+        initial_samples: int,
+        sampler: str = "tpe",
+    ) -> None:
+        super().__init__(space, n_objectives, seed, initial_samples)
+        self.sampler_kind = sampler
+        self.distributions = _distributions(space)
+        self.study = optuna.create_study(
+            directions=["minimize"] * n_objectives,
+            sampler=make_sampler(sampler, seed, initial_samples),
+        )
+        self._trials: dict[int, optuna.trial.Trial] = {}
+
+    def _suggestion(self, params: Params) -> Suggestion:
+        self.study.enqueue_trial(dict(params), skip_if_exists=False)
+        return self._ask_one()
+
+    def _ask_one(self) -> Suggestion:
+        trial = self.study.ask(self.distributions)
+        self._trials[trial.number] = trial
+        params: dict[str, Any] = {name: trial.params[name] for name in self.space.names}
+        return Suggestion(trial.number, self.space.clip(params))
+
+    def _ask(self, n: int) -> list[Suggestion]:
+        out = []
+        for _ in range(n):
+            out.append(self._ask_one())
+            self.asked += 1
+        return out
+
+    def _tell(self, key: int, params: Params, losses: Losses) -> None:
+        trial = self._trials.pop(key)
+        if losses is None or not all(math.isfinite(v) for v in losses):
+            self.study.tell(trial, state=optuna.trial.TrialState.FAIL)
+        else:
+            self.study.tell(trial, list(losses))
+
+    def _observe(self, params: Params, losses: Losses) -> None:
+        ok = losses is not None and all(math.isfinite(v) for v in losses)
+        self.study.add_trial(
+            optuna.trial.create_trial(
+                params=dict(params),
+                distributions=self.distributions,
+                values=list(losses) if ok and losses is not None else None,
+                state=optuna.trial.TrialState.COMPLETE if ok else optuna.trial.TrialState.FAIL,
+            )
+        )

@@ -1,0 +1,72 @@
+"""Pareto fronts and hypervolume for any number of objectives (all as losses: minimised).
+
+`pareto_indices(losses)`: the non-dominated rows (duplicates kept once). `hypervolume(front,
+reference)`: the Lebesgue measure of the region dominated by the front and bounded by the
+reference point (points not strictly better than the reference in every objective add
+nothing), by recursive slicing along the last objective, exact; fine for the fronts of a
+learning run (tens of points, a few objectives).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def pareto_indices(losses: np.ndarray) -> list[int]:
+    """Indices of the non-dominated rows of `losses` (n, m); NaN rows never qualify."""
+    losses = np.asarray(losses, dtype=float)
+    if losses.ndim != 2 or len(losses) == 0:
+        return []
+    ok = np.isfinite(losses).all(axis=1)
+    keep: list[int] = []
+    for i in np.flatnonzero(ok):
+        others = losses[ok]
+        dominated = np.any(np.all(others <= losses[i], axis=1) & np.any(others < losses[i], axis=1))
+        duplicate = any(np.array_equal(losses[j], losses[i]) for j in keep)
+        if not dominated and not duplicate:
+            keep.append(int(i))
+    return keep
+
+
+def hypervolume(front: np.ndarray, reference: np.ndarray) -> float:
+    """Hypervolume of `front` (k, m) w.r.t. `reference` (m,), both losses."""
+    pts = np.asarray(front, dtype=float).reshape(-1, len(reference))
+    ref = np.asarray(reference, dtype=float)
+    pts = pts[np.all(pts < ref, axis=1)]
+    if len(pts) == 0:
+        return 0.0
+    return _slice(pts, ref)
+
+
+def _slice(pts: np.ndarray, ref: np.ndarray) -> float:
+    m = pts.shape[1]
+    if m == 1:
+        return float(ref[0] - pts[:, 0].min())
+    if m == 2:  # sweep: sort by the first objective, add rectangles
+        order = pts[np.argsort(pts[:, 0])]
+        volume, best = 0.0, ref[1]
+        for x, y in order:
+            if y < best:
+                volume += (ref[0] - x) * (best - y)
+                best = y
+        return float(volume)
+    order = pts[np.argsort(pts[:, -1])]
+    volume = 0.0
+    for i in range(len(order)):
+        upper = order[i + 1, -1] if i + 1 < len(order) else ref[-1]
+        depth = upper - order[i, -1]
+        if depth > 0:
+            volume += depth * _slice(order[: i + 1, :-1], ref[:-1])
+    return float(volume)
+
+
+def reference_point(losses: np.ndarray) -> np.ndarray:
+    """The default reference: per objective the worst finite loss observed, plus 10 % of the
+    observed range (so extreme points still count); stated wherever a hypervolume is shown."""
+    losses = np.asarray(losses, dtype=float)
+    finite = losses[np.isfinite(losses).all(axis=1)]
+    if len(finite) == 0:
+        return np.zeros(losses.shape[1])
+    worst, best = finite.max(axis=0), finite.min(axis=0)
+    span = np.where(worst > best, worst - best, np.maximum(np.abs(worst), 1.0))
+    return worst + 0.1 * span

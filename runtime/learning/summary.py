@@ -1,0 +1,125 @@
+"""The front of a run: `pareto.csv` and `summary.json` from its evaluations."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from runtime.learning.evaluation import Evaluation
+from runtime.learning.pareto import hypervolume, pareto_indices, reference_point
+from skilang.model import Objective
+
+
+def losses_of(ev: Evaluation, objectives: list[Objective]) -> list[float]:
+    """An evaluation's objectives as losses (maximised ones negated)."""
+    return [
+        -ev.objectives[o.name] if o.direction == "maximize" else ev.objectives[o.name]
+        for o in objectives
+    ]
+
+
+def loss_matrix(evaluations: list[Evaluation], objectives: list[Objective]) -> np.ndarray:
+    return np.array([losses_of(e, objectives) for e in evaluations], dtype=float).reshape(
+        len(evaluations), len(objectives)
+    )
+
+
+@dataclass
+class Front:
+    evaluations: list[Evaluation]  # the non-dominated ones, sorted by the first objective
+    reference: np.ndarray  # losses
+    hypervolume: float
+
+
+def front_of(
+    evaluations: list[Evaluation],
+    objectives: list[Objective],
+    reference: np.ndarray | None = None,
+) -> Front:
+    losses = loss_matrix(evaluations, objectives)
+    ref = reference_point(losses) if reference is None else reference
+    idx = pareto_indices(losses)
+    members = sorted((evaluations[i] for i in idx), key=lambda e: losses_of(e, objectives)[0])
+    hv = hypervolume(losses[idx], ref) if idx else 0.0
+    return Front(members, ref, hv)
+
+
+def hypervolume_curve(
+    evaluations: list[Evaluation], objectives: list[Objective], reference: np.ndarray
+) -> list[float]:
+    """Hypervolume of the front of the first k evaluations, k = 1..n (in id order)."""
+    ordered = sorted(evaluations, key=lambda e: e.id)
+    losses = loss_matrix(ordered, objectives)
+    out = []
+    for k in range(1, len(ordered) + 1):
+        idx = pareto_indices(losses[:k])
+        out.append(hypervolume(losses[:k][idx], reference) if idx else 0.0)
+    return out
+
+
+def _clean(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def write_front(path: Path, front: Front, objectives: list[Objective], names: list[str]) -> None:
+    with (path / "pareto.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["rank", "id", *names, *(o.name for o in objectives), "success_rate"])
+        for k, ev in enumerate(front.evaluations):
+            w.writerow(
+                [
+                    k,
+                    ev.id,
+                    *(ev.params[n] for n in names),
+                    *(repr(ev.objectives[o.name]) for o in objectives),
+                    f"{ev.success_rate:.6g}",
+                ]
+            )
+
+
+def summary_dict(
+    evaluations: list[Evaluation],
+    objectives: list[Objective],
+    front: Front,
+    settings: dict[str, Any],
+    timing: dict[str, float],
+) -> dict[str, Any]:
+    best = {}
+    for o in objectives:
+        vals = [e.objectives[o.name] for e in evaluations if math.isfinite(e.objectives[o.name])]
+        if vals:
+            best[o.name] = max(vals) if o.direction == "maximize" else min(vals)
+    return {
+        "settings": settings,
+        "evaluations": len(evaluations),
+        "failed_evaluations": sum(1 for e in evaluations if e.error),
+        "objectives": [{"name": o.name, "direction": o.direction} for o in objectives],
+        "best": best,
+        "front": [
+            {
+                "rank": k,
+                "id": e.id,
+                "params": e.params,
+                "objectives": {n: _clean(v) for n, v in e.objectives.items()},
+                "success_rate": e.success_rate,
+            }
+            for k, e in enumerate(front.evaluations)
+        ],
+        "hypervolume": front.hypervolume,
+        "hypervolume_reference_losses": [float(x) for x in front.reference],
+        "hypervolume_note": "losses (maximised objectives negated); reference = per objective "
+        "the worst loss observed plus 10 % of the observed range",
+        "timing": timing,
+    }
+
+
+def write_summary(path: Path, summary: dict[str, Any]) -> None:
+    tmp = path / "summary.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=2))
+    tmp.replace(path / "summary.json")

@@ -1,0 +1,229 @@
+"""Learning: rewards and objectives, the search space, the optimiser back ends (real Optuna
+and HyperMapper), Pareto fronts, and whole runs of the real pipeline on small budgets."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import skilang
+
+from runtime.control_adapter import make_controller
+from runtime.episode import Rates, run_episode
+from runtime.learning.objectives import REWARD_STEP_S, episode_objectives
+from runtime.learning.optimizers import make_optimizer
+from runtime.learning.pareto import hypervolume, pareto_indices
+from runtime.learning.rewards import EpisodeView, compute
+from runtime.learning.space import SearchSpace
+from runtime.trace import Trace
+from runtime.world import sample_world
+from skilang.compiler import CompileResult, compile_file
+
+ROOT = Path(__file__).resolve().parent.parent
+SEARCH = {
+    "peg_insertion.force": -3.0,
+    "peg_insertion.radius": 0.012,
+    "peg_insertion.path_velocity": 0.03,
+}
+
+
+@pytest.fixture(scope="module")
+def peg() -> CompileResult:
+    result = compile_file(str(ROOT / "tasks" / "peg_in_hole.sk"))
+    assert result.ok
+    return result
+
+
+# ---- Pareto fronts ---------------------------------------------------------------------------
+
+
+def test_pareto_front_and_hypervolume() -> None:
+    pts = np.array([[1.0, 3.0], [2.0, 2.0], [3.0, 1.0], [2.5, 2.5], [2.0, 2.0], [np.nan, 0.0]])
+    assert pareto_indices(pts) == [0, 1, 2]
+    # rectangles: (4-1)(4-3) + (4-2)(3-2) + (4-3)(2-1) = 3 + 2 + 1
+    assert hypervolume(pts[[0, 1, 2]], np.array([4.0, 4.0])) == pytest.approx(6.0)
+    assert hypervolume(np.array([[5.0, 0.0]]), np.array([4.0, 4.0])) == 0.0
+    cube = np.array([[0.0, 0.0, 0.0]])
+    assert hypervolume(cube, np.array([1.0, 2.0, 3.0])) == pytest.approx(6.0)
+    two = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])  # union of two 1x1x... boxes
+    assert hypervolume(two, np.ones(3) * 2) == pytest.approx(2 * 2 * 1 + 2 * 1 * 2 - 2 * 1 * 1)
+    rng = np.random.default_rng(0)  # Monte Carlo check in 3-D
+    front = rng.uniform(0, 1, (6, 3))
+    samples = rng.uniform(0, 1, (200_000, 3))
+    dominated = (samples[:, None, :] >= front[None]).all(axis=2).any(axis=1)
+    assert hypervolume(front, np.ones(3)) == pytest.approx(dominated.mean(), abs=0.01)
+
+
+# ---- the search space and priors ---------------------------------------------------------------
+
+
+def test_initial_design_follows_the_priors(peg: CompileResult) -> None:
+    assert peg.scenario is not None
+    space = SearchSpace(peg.scenario.parameters)
+    rng = np.random.default_rng(0)
+    forces = np.array([space.sample_prior(rng)["peg_insertion.force"] for _ in range(3000)])
+    assert forces.min() >= -10.0 and forces.max() <= 0.0
+    from scipy.stats import truncnorm
+
+    # normal(-3, 4) N truncated to [-10, 0] (mean -4.17), not uniform (mean -5)
+    expected = truncnorm((-10 + 3) / 4, (0 + 3) / 4, loc=-3, scale=4)
+    assert forces.mean() == pytest.approx(expected.mean(), abs=0.15)
+    assert forces.std() == pytest.approx(expected.std(), abs=0.15)
+    radii = np.array([space.sample_uniform(rng)["peg_insertion.radius"] for _ in range(3000)])
+    assert radii.mean() == pytest.approx(0.035, abs=0.003)
+
+
+@pytest.mark.parametrize("backend", ["random", "optuna", "hypermapper"])
+def test_backends_ask_and_tell_in_batches(peg: CompileResult, backend: str, tmp_path: Path) -> None:
+    """Every back end suggests in-range points in batches, learns from results, survives a
+    constant objective and failed evaluations, and starts from the same prior design."""
+    assert peg.scenario is not None
+    space = SearchSpace(peg.scenario.parameters)
+    opt = make_optimizer(
+        backend, {"initial_samples": 4}, space, 2, 7, budget=16, workers=2, workdir=tmp_path
+    )
+    reference = make_optimizer("random", {"initial_samples": 4}, space, 2, 7, budget=16, workers=2)
+    first = [s.params for s in reference.ask(4)]
+    seen = []
+    try:
+        while len(seen) < 16:
+            batch = opt.ask(2)
+            assert batch, f"{backend} suggested nothing after {len(seen)}"
+            for s in batch:
+                for p in space.parameters:
+                    assert p.low is not None and p.high is not None
+                    assert p.low <= s.params[p.name] <= p.high
+                force = float(s.params["peg_insertion.force"])
+                losses = None if len(seen) == 5 else [(force + 3.0) ** 2, 0.0]
+                opt.tell(s.key, s.params, losses)
+                seen.append(s.params)
+    finally:
+        opt.close()
+    assert seen[:4] == first
+    if backend == "hypermapper":
+        assert not opt._fallback, (tmp_path / "hypermapper.log").read_text()[-2000:]  # type: ignore[attr-defined]
+
+
+# ---- rewards and objectives --------------------------------------------------------------------
+
+
+def _padded(trace: Trace, n: int) -> Trace:
+    """The trace held at its last row up to n rows (the arm holding still)."""
+
+    def pad(a: np.ndarray) -> np.ndarray:
+        return np.concatenate([a, np.repeat(a[-1:], n - len(a), axis=0)])
+
+    return Trace(
+        pad(trace.t), pad(trace.tool), pad(trace.reference), pad(trace.wrench),
+        pad(trace.contact), pad(trace.tau), pad(trace.q), pad(trace.dq),
+        {k: pad(v) for k, v in trace.objects.items()},
+        {k: pad(v) for k, v in trace.orientations.items()},
+    )  # fmt: skip
+
+
+@pytest.mark.slow
+def test_ending_early_does_not_change_an_objective(peg: CompileResult) -> None:
+    """A successful insertion ends the episode at ~6 s of 18; its objectives equal the sums
+    over the whole horizon with the final state held (and the completion value paid)."""
+    assert peg.task and peg.tree and peg.scenario
+    world = sample_world(peg.task, 0, 1)
+    horizon, rates = 18.0, Rates()
+    result = run_episode(peg.task, peg.tree, world, make_controller, SEARCH, horizon, rates)
+    assert result.success and result.duration_s < 12.0
+    values = episode_objectives(
+        peg.task, peg.scenario.objectives, result, horizon, rates.control_dt
+    )
+    n = round(horizon / rates.control_dt)
+    full = replace(result, trace=_padded(result.trace, n))
+    view = EpisodeView(peg.task, full, world)
+    scale = rates.control_dt / REWARD_STEP_S
+    for objective in peg.scenario.objectives:
+        expected = 0.0
+        for spec in objective.terms:
+            if spec.name == "task_completion":
+                paid = n - len(result.trace.t)
+                expected += spec.weight * float(spec.args.get("value", 1.0)) * paid * scale
+            else:
+                expected += spec.weight * float(compute(view, spec).steps.sum()) * scale
+        assert values[objective.name] == pytest.approx(expected, rel=1e-9)
+    assert values["insertion"] > 0 and values["force"] > 0
+
+
+# ---- whole runs --------------------------------------------------------------------------------
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with (path / "evaluations.csv").open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.slow
+def test_a_killed_run_resumes_without_loss_or_repeats(tmp_path: Path) -> None:
+    """kill -9 in the middle of a real run (2 workers); --resume completes the budget; the
+    completed evaluations before the kill are kept unchanged and no id repeats."""
+    out = tmp_path / "run"
+    cmd = [
+        sys.executable, "-m", "skilang.cli", "learn", "tasks/peg_in_hole.sk", "--evaluations",
+        "8", "--worlds", "1", "--episode", "3", "--workers", "2", "--optimizer", "random",
+        "--out", str(out), "--quiet",
+    ]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True)
+    deadline = time.time() + 240
+    while time.time() < deadline:
+        if (out / "evaluations.csv").exists() and len(_rows(out)) >= 3:
+            break
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = _rows(out)
+    assert 3 <= len(before) < 8
+    r = skilang("learn", "--resume", str(out), "--quiet", timeout=600)
+    assert r.returncode == 0, r.stderr
+    after = _rows(out)
+    assert len(after) == 8
+    assert after[: len(before)] == before
+    ids = [int(row["id"]) for row in after]
+    assert len(set(ids)) == len(ids)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["evaluations"] == 8 and summary["front"]
+    for name in ("pareto.csv", "pareto.png", "progress.png", "run.json", "plan.txt", "bt.xml"):
+        assert (out / name).exists(), name
+    # the operator's choice, listed and run
+    listed = skilang("pareto", str(out), "--json")
+    assert listed.returncode == 0
+    front = json.loads(listed.stdout)["front"]
+    assert front[0]["rank"] == 0
+    run = skilang("run", "tasks/peg_in_hole.sk", "--policy", f"{out}#0", "--episode", "3", "--json")
+    assert run.returncode == 0, run.stderr
+    assert json.loads(run.stdout)["parameters"] == pytest.approx(front[0]["params"])
+
+
+@pytest.mark.slow
+def test_learning_with_hypermapper_in_the_loop(tmp_path: Path) -> None:
+    """The real loop with HyperMapper's GP past its initial design: batches of 2, isolated
+    (its output goes to the run's optimizer/hypermapper.log, not ours)."""
+    from runtime.learning.loop import learn
+
+    result = learn(
+        str(ROOT / "tasks" / "peg_in_hole.sk"),
+        out=tmp_path / "hm",
+        evaluations=6,
+        worlds=1,
+        workers=1,
+        optimizer="hypermapper",
+        episode_s=2.0,
+        options={"initial_samples": 2, "local_search_random_points": 200},
+    )
+    assert len(result.evaluations) == 6
+    log = (tmp_path / "hm" / "optimizer" / "hypermapper.log").read_text()
+    assert "optimization iteration" in log.lower()
+    assert result.summary["front"]
