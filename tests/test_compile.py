@@ -78,7 +78,7 @@ def test_scenario_is_complete_json(tmp_path: Path) -> None:
     write_outputs(compile_file(str(ROOT / "tasks" / "peg_in_hole.sk")), tmp_path)
     data = json.loads((tmp_path / "scenario.json").read_text())
     assert data["budget"] == {"evaluations": 400, "worlds": 7, "episode_s": 18.0, "seed": 0}
-    assert data["optimizer"]["name"] == "hypermapper"
+    assert data["optimizer"] == {"name": "default", "options": {"initial_samples": 60}}
     assert [o["name"] for o in data["objectives"]] == ["insertion", "force"]
     perturb = data["randomization"]["perturbations"][0]
     assert perturb["clip_high"] == pytest.approx(0.008)

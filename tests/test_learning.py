@@ -4,6 +4,7 @@ and HyperMapper), Pareto fronts, and whole runs of the real pipeline on small bu
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import os
 import signal
@@ -61,6 +62,31 @@ def test_pareto_front_and_hypervolume() -> None:
     samples = rng.uniform(0, 1, (200_000, 3))
     dominated = (samples[:, None, :] >= front[None]).all(axis=2).any(axis=1)
     assert hypervolume(front, np.ones(3)) == pytest.approx(dominated.mean(), abs=0.01)
+
+
+def test_hypervolume_curve_is_the_front_of_each_prefix() -> None:
+    from runtime.learning.evaluation import Evaluation
+    from runtime.learning.summary import hypervolume_curve
+    from skilang.model import Objective
+
+    rng = np.random.default_rng(4)
+    objectives = [
+        Objective(name="a", direction="maximize", terms=[]),
+        Objective(name="b", direction="minimize", terms=[]),
+    ]
+    values = rng.normal(size=(60, 2))
+    values[7] = np.nan
+    evs = [
+        Evaluation(i, {}, {"a": float(v[0]), "b": float(v[1])}, [], 0.0, 0.0)
+        for i, v in enumerate(values)
+    ]
+    ref = np.array([3.0, 3.0])
+    curve = hypervolume_curve(evs, objectives, ref)
+    losses = np.column_stack([-values[:, 0], values[:, 1]])
+    for k in (1, 7, 8, 30, 60):
+        idx = pareto_indices(losses[:k])
+        assert curve[k - 1] == pytest.approx(hypervolume(losses[:k][idx], ref))
+    assert all(b >= a for a, b in itertools.pairwise(curve))
 
 
 # ---- the search space and priors ---------------------------------------------------------------
@@ -227,3 +253,79 @@ def test_learning_with_hypermapper_in_the_loop(tmp_path: Path) -> None:
     log = (tmp_path / "hm" / "optimizer" / "hypermapper.log").read_text()
     assert "optimization iteration" in log.lower()
     assert result.summary["front"]
+
+
+def _synthetic(task_file: str, n: int, success: bool):  # type: ignore[no-untyped-def]
+    """A compiled task, its world 0 and an episode result with an n-row zero trace."""
+    from runtime.episode import EpisodeResult
+    from runtime.trace import TraceRecorder
+
+    compiled = compile_file(str(ROOT / "tasks" / task_file))
+    assert compiled.task is not None
+    world = sample_world(compiled.task, 0, 0)
+    import mujoco
+
+    from runtime.scene import build_scene
+
+    scene = build_scene(compiled.task, world)
+    recorder = TraceRecorder(mujoco.MjData(scene.model), n, scene.free_bodies, -1)
+    result = EpisodeResult(
+        success=success,
+        status="success" if success else "timeout",
+        duration_s=n * 0.002,
+        horizon_s=n * 0.002,
+        wall_s=0.0,
+        failed_step=None,
+        message="",
+        trace=recorder.trace,
+        world=world,
+    )
+    return compiled, world, result
+
+
+def test_reward_terms_follow_their_formulas() -> None:
+    from skilang.model import RewardTerm
+
+    compiled, world, result = _synthetic("push.sk", 4, success=True)
+    task, tr = compiled.task, result.trace
+    view = EpisodeView(task, result, world)
+    goal = world.obj("push_goal").position
+    size = world.vector("crate", "size")
+    tr.tool[:] = goal + np.array([0.0, 0.0, 0.1])
+    tr.reference[:] = tr.tool + np.array([0.03, 0.0, 0.04])  # 5 cm from the tool
+    tr.wrench[:] = [3.0, -4.0, 5.0, 1.0, 1.0, 1.0]
+    yaw = np.pi / 2
+    tr.orientations["crate"][:] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+    tr.objects["crate"][:] = goal + np.array([0.02, 0.0, size[2] / 2])  # pose 2 cm off
+    completion = compute(view, RewardTerm(name="task_completion", args={"value": 8.0}))
+    assert completion.steps.sum() == 0.0 and completion.tail == 8.0
+    to_goal = compute(view, RewardTerm(name="ee_distance_to_goal", args={"width": 0.4}))
+    assert to_goal.steps == pytest.approx(np.exp(-0.5 / 0.16 * 0.01))
+    ref = compute(view, RewardTerm(name="ee_distance_to_reference", args={"width": 0.05}))
+    assert ref.tail == pytest.approx(np.exp(-0.5 / 0.0025 * 0.0025))
+    assert compute(view, RewardTerm(name="applied_wrench")).tail == pytest.approx(12.0)
+    position = compute(
+        view,
+        RewardTerm(name="object_pose_divergence", args={"object": "crate", "width": 0.1}),
+    )
+    assert position.tail == pytest.approx(np.exp(-0.5 / 0.01 * 0.02))
+    angle = compute(
+        view,
+        RewardTerm(
+            name="object_pose_divergence",
+            args={"object": "crate", "component": "orientation", "width": 0.5},
+        ),
+    )
+    assert angle.tail == pytest.approx(np.exp(-0.5 / 0.25 * (np.pi / 2)))
+    # the box term on the peg task: zero distance on the hole's axis, inside the box
+    compiled, world, result = _synthetic("peg_in_hole.sk", 2, success=False)
+    top = world.obj("box").position
+    result.trace.tool[0] = top - np.array([0.0, 0.0, 0.01])  # in the hole
+    result.trace.tool[1] = top + np.array([0.03, 0.0, 0.04])  # 5 cm from the hole's top
+    box = compute(
+        EpisodeView(compiled.task, result, world),
+        RewardTerm(name="ee_distance_to_box", args={"width": 2.0, "min_dist": 0.006}),
+    )
+    assert box.steps == pytest.approx([1 / (2 * 0.006), 1 / (2 * (0.05 + 0.006))])
+    no = compute(EpisodeView(compiled.task, result, world), RewardTerm(name="task_completion"))
+    assert no.tail == 0.0

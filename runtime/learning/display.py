@@ -23,7 +23,7 @@ class ProgressDisplay:
         self.console = Console(file=sys.stderr)
         self.progress = Progress(
             TextColumn("learning"),
-            BarColumn(),
+            BarColumn(bar_width=20),
             MofNCompleteColumn(),
             TimeElapsedColumn(),
             TextColumn("{task.fields[eta]}"),

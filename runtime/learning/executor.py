@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
 from concurrent.futures import Future, ProcessPoolExecutor
+from pathlib import Path
 from typing import Protocol
 
 from runtime.learning.evaluation import Evaluation, Problem, Request, evaluate
@@ -26,10 +28,37 @@ class Executor(Protocol):
 _PROBLEM: Problem | None = None
 
 
-def _init_worker(problem: Problem) -> None:
+def _redirect(log: Path) -> tuple[int, int]:
+    """Point this process's stdout and stderr (fds 1 and 2) at `log`; returns the old fds.
+
+    Evaluations print nothing themselves, but native code does (OSQP prints "Polishing not
+    needed" whatever its verbosity) and a failing episode's traceback is logged: both belong in
+    the run's `workers.log`, not in the CLI's output."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
+    return saved
+
+
+def _restore(saved: tuple[int, int]) -> None:
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.dup2(saved[0], 1)
+    os.dup2(saved[1], 2)
+    os.close(saved[0])
+    os.close(saved[1])
+
+
+def _init_worker(problem: Problem, log: Path | None) -> None:
     global _PROBLEM
     _PROBLEM = problem
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    if log is not None:
+        _redirect(log)
 
 
 def _run(request: Request) -> Evaluation:
@@ -41,9 +70,10 @@ class ProcessExecutor:
     """`workers` processes on this machine (forkserver: workers never inherit the parent's
     threads or open files, and start in ~0.1 s once the server is up)."""
 
-    def __init__(self, problem: Problem, workers: int) -> None:
+    def __init__(self, problem: Problem, workers: int, log: Path | None = None) -> None:
         self.problem = problem
         self.workers = max(1, workers)
+        self.log = log
         self._pool = self._start()
 
     def _start(self) -> ProcessPoolExecutor:
@@ -53,7 +83,7 @@ class ProcessExecutor:
             max_workers=self.workers,
             mp_context=context,
             initializer=_init_worker,
-            initargs=(self.problem,),
+            initargs=(self.problem, self.log),
         )
 
     def submit(self, request: Request) -> Future[Evaluation]:
@@ -73,15 +103,20 @@ class InlineExecutor:
 
     workers = 1
 
-    def __init__(self, problem: Problem) -> None:
+    def __init__(self, problem: Problem, log: Path | None = None) -> None:
         self.problem = problem
+        self.log = log
 
     def submit(self, request: Request) -> Future[Evaluation]:
         future: Future[Evaluation] = Future()
+        saved = _redirect(self.log) if self.log is not None else None
         try:
             future.set_result(evaluate(self.problem, request))
-        except BaseException as exc:  # recorded by the loop like a worker's failure
+        except Exception as exc:  # recorded by the loop like a worker's failure
             future.set_exception(exc)
+        finally:
+            if saved is not None:
+                _restore(saved)
         return future
 
     def shutdown(self) -> None:

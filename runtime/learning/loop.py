@@ -198,9 +198,10 @@ class _Loop:
         return None if ev.error else losses_of(ev, self.objectives)
 
     def _executor(self) -> Executor:
+        log = self.run_dir.path / "workers.log"
         if self.settings.workers <= 1:
-            return InlineExecutor(self.problem)
-        return ProcessExecutor(self.problem, self.settings.workers)
+            return InlineExecutor(self.problem, log)
+        return ProcessExecutor(self.problem, self.settings.workers, log)
 
     def run(self) -> LearnResult:
         budget = self.settings.evaluations

@@ -17,14 +17,22 @@ def pareto_indices(losses: np.ndarray) -> list[int]:
     losses = np.asarray(losses, dtype=float)
     if losses.ndim != 2 or len(losses) == 0:
         return []
-    ok = np.isfinite(losses).all(axis=1)
+    rows = np.flatnonzero(np.isfinite(losses).all(axis=1))
+    pts = losses[rows]
+    candidates: list[int] = []
+    for start in range(0, len(pts), 256):  # chunks bound the (chunk, n, m) comparison
+        block = pts[start : start + 256, None, :]
+        le = (pts[None, :, :] <= block).all(axis=2)
+        lt = (pts[None, :, :] < block).any(axis=2)
+        dominated = (le & lt).any(axis=1)
+        candidates.extend(start + int(i) for i in np.flatnonzero(~dominated))
     keep: list[int] = []
-    for i in np.flatnonzero(ok):
-        others = losses[ok]
-        dominated = np.any(np.all(others <= losses[i], axis=1) & np.any(others < losses[i], axis=1))
-        duplicate = any(np.array_equal(losses[j], losses[i]) for j in keep)
-        if not dominated and not duplicate:
-            keep.append(int(i))
+    seen: set[tuple[float, ...]] = set()
+    for i in candidates:
+        key = tuple(pts[i])
+        if key not in seen:
+            seen.add(key)
+            keep.append(int(rows[i]))
     return keep
 
 

@@ -8,7 +8,8 @@ Layout (`runs/<task>-<time>/` or `--out DIR`):
   `bt.xml`, `bt.txt`);
 - `evaluations.csv`: one row per completed evaluation, appended, flushed and fsynced the moment
   it completes (parameters in SI units, objective values, per-world statuses and success);
-- `pareto.csv`, `summary.json`, `pareto.png`, `progress.png`: rewritten as the run goes.
+- `pareto.csv`, `summary.json`, `pareto.png`, `progress.png`: rewritten as the run goes;
+- `workers.log`: what the evaluations' native code printed, tracebacks of failed episodes.
 
 A run killed at any moment (kill -9 included) loses at most the evaluations in flight; a
 half-written last line (killed mid-write) is ignored on resume.

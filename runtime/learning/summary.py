@@ -56,10 +56,19 @@ def hypervolume_curve(
     """Hypervolume of the front of the first k evaluations, k = 1..n (in id order)."""
     ordered = sorted(evaluations, key=lambda e: e.id)
     losses = loss_matrix(ordered, objectives)
-    out = []
-    for k in range(1, len(ordered) + 1):
-        idx = pareto_indices(losses[:k])
-        out.append(hypervolume(losses[:k][idx], reference) if idx else 0.0)
+    out: list[float] = []
+    front = np.empty((0, losses.shape[1]))
+    hv = 0.0
+    for point in losses:  # incremental: the front changes only when a point joins it
+        if (
+            np.isfinite(point).all()
+            and not ((front <= point).all(axis=1) & (front < point).any(axis=1)).any()
+            and not (front == point).all(axis=1).any()
+        ):
+            beaten = (point <= front).all(axis=1) & (point < front).any(axis=1)
+            front = np.vstack([front[~beaten], point])
+            hv = hypervolume(front, reference)
+        out.append(hv)
     return out
 
 
