@@ -37,7 +37,7 @@ def main() -> int:
     ap.add_argument("--tasks", nargs="+", default=["peg_in_hole", "push"])
     ap.add_argument("--optimizers", nargs="+", default=["random", "optuna", "hypermapper"])
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    ap.add_argument("--evaluations", nargs="+", type=int, default=[100, 60], help="budget per task")
+    ap.add_argument("--evaluations", nargs="+", type=int, default=[100], help="budget per task")
     ap.add_argument("--worlds", type=int, default=3)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--initial", type=int, default=10, help="prior initial design, all back ends")
