@@ -140,19 +140,29 @@ def nominal_world(task: TaskModel, like: WorldInstance | None = None) -> WorldIn
 
 
 def sample_world(
-    task: TaskModel, seed: int, index: int, starts: StartSet = "known"
+    task: TaskModel,
+    seed: int,
+    index: int,
+    starts: StartSet = "known",
+    start: str | None = None,
 ) -> WorldInstance:
     """World `index` of the run seeded `seed`: the randomize block applied to the task's world.
 
     The start configuration is drawn uniformly from the `starts` set (known: for learning;
-    unknown: held out for evaluation; all: both).
+    unknown: held out for evaluation; all: both), or, with `start`, is that configuration
+    (wherever it is one of the choices; the rest of the world is drawn as usual).
     """
     rng = np.random.default_rng(world_seed(seed, index))
-    return _build(task, seed, index, rng, starts)
+    return _build(task, seed, index, rng, starts, start)
 
 
 def _build(
-    task: TaskModel, seed: int, index: int, rng: np.random.Generator | None, starts: StartSet
+    task: TaskModel,
+    seed: int,
+    index: int,
+    rng: np.random.Generator | None,
+    starts: StartSet,
+    start: str | None = None,
 ) -> WorldInstance:
     objects: dict[str, WorldObjectState] = {}
     for o in task.objects:
@@ -175,6 +185,8 @@ def _build(
             starts
         ]
         pick = pool[int(rng.integers(len(pool)))]
+        if start is not None and start in s.known + s.unknown:
+            pick = start
         chosen[s.target] = pick
         objects[s.object].props[s.property] = pick
     return _resolved(WorldInstance(index, seed, objects, chosen, samples))

@@ -329,3 +329,30 @@ def test_reward_terms_follow_their_formulas() -> None:
     assert box.steps == pytest.approx([1 / (2 * 0.006), 1 / (2 * (0.05 + 0.006))])
     no = compute(EpisodeView(compiled.task, result, world), RewardTerm(name="task_completion"))
     assert no.tail == 0.0
+
+
+def test_a_start_can_be_fixed_and_the_rest_stays_random(peg: CompileResult) -> None:
+    assert peg.task is not None
+    a = sample_world(peg.task, 3, 5, "all", start="u7")
+    b = sample_world(peg.task, 3, 5, "all")
+    assert a.starts == {"arm.start": "u7"}
+    assert a.samples == b.samples  # the same noise: only the start is fixed
+
+
+@pytest.mark.slow
+def test_evaluate_reports_per_start(tmp_path: Path) -> None:
+    r = skilang(
+        "evaluate", "tasks/peg_in_hole.sk", "--baseline", "random", "--sets", "2",
+        "--starts", "unknown", "--episodes", "1", "--episode", "2", "--workers", "1",
+        "--out", str(tmp_path), "--json",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert report["start_names"] == [f"u{i}" for i in range(1, 11)]
+    assert len(report["sets"]) == 2
+    for s in report["sets"]:
+        assert set(s["per_start"]) == set(report["start_names"])
+        assert s["episodes"] == 10
+        assert set(s["objectives"]) == {"insertion", "force"}
+    assert Path(report["file"]).name == "evaluation-random-unknown.json"
+    assert json.loads(Path(report["file"]).read_text())["sets"][0]["label"] == "random-0"

@@ -146,3 +146,84 @@ def policy_parameters(spec: str) -> dict[str, Any]:
         raise ValueError(
             f"--policy {spec!r}: the front of {folder} has solutions 0..{len(front) - 1}"
         ) from None
+
+
+def register_evaluate(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "evaluate",
+        help="score learned or baseline parameters per start configuration",
+        description="Run parameter sets -- Pareto solutions of a learning run, the planner's "
+        "defaults, or random sets -- from every start configuration, with the task's "
+        "randomisation, and report success rates and objective values per start. Writes "
+        "evaluation-*.json next to the run (or into --out).",
+    )
+    p.add_argument("file", metavar="FILE")
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--policy", metavar="DIR#K", help="Pareto solution K of DIR, or DIR#all")
+    what.add_argument("--baseline", choices=("planner", "random"), help="a baseline")
+    p.add_argument("--sets", type=int, default=10, help="random baseline: how many sets")
+    p.add_argument("--starts", choices=("known", "unknown", "all"), default="all")
+    p.add_argument("--episodes", type=int, default=3, metavar="N", help="worlds per start")
+    p.add_argument("--seed", type=int, default=1, help="seed of the worlds (default 1)")
+    p.add_argument("--workers", type=int, default=None, metavar="K")
+    p.add_argument("--episode", type=float, default=None, metavar="S", help="episode length")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR", help="where to write")
+    p.add_argument("--json", action="store_true", help="the report as JSON on stdout")
+    p.set_defaults(func=_cmd_evaluate)
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    import gc
+
+    gc.enable()
+    from runtime.learning.assessment import (
+        assess,
+        planner_baseline,
+        policy_sets,
+        random_sets,
+        write_report,
+    )
+    from skilang.compiler import compile_file
+    from skilang.diagnostics import render_text
+
+    compiled = compile_file(args.file)
+    if not compiled.ok or compiled.scenario is None:
+        for d in compiled.diagnostics:
+            print(render_text(d, compiled.sources), file=sys.stderr)
+        return 1
+    try:
+        if args.policy is not None:
+            sets = policy_sets(args.policy)
+            folder = args.out or Path(args.policy.rsplit("#", 1)[0])
+            what = "policy-" + args.policy.rsplit("#", 1)[1]
+        elif args.baseline == "planner":
+            sets, what = [planner_baseline(compiled)], "planner"
+            folder = args.out or Path("runs") / f"{compiled.scenario.task_name}-baselines"
+        else:
+            sets, what = random_sets(compiled, args.sets, args.seed), "random"
+            folder = args.out or Path("runs") / f"{compiled.scenario.task_name}-baselines"
+        folder.mkdir(parents=True, exist_ok=True)
+        report = assess(
+            compiled,
+            sets,
+            starts=args.starts,
+            episodes=args.episodes,
+            seed=args.seed,
+            workers=args.workers,
+            episode_s=args.episode,
+            log=folder / "workers.log",
+        )
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    path = write_report(report, folder, what)
+    if args.json:
+        print(json.dumps({"file": str(path), **report}, indent=2, default=float))
+        return 0
+    names = report["start_names"]
+    print(f"{report['task']}: {len(sets)} set(s) x {len(names)} starts x {args.episodes} worlds")
+    for s in report["sets"]:
+        per = "  ".join(f"{n} {v['successes']}/{v['episodes']}" for n, v in s["per_start"].items())
+        print(f"  {s['label']:<22} success {s['success_rate'] * 100:5.1f} %   {per}")
+    print(f"wrote {path}")
+    return 0

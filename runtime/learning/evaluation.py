@@ -44,8 +44,11 @@ class Problem:
 
 @dataclass(frozen=True)
 class Request:
+    """Evaluation `id` of `params`; `start` fixes the start configuration of its worlds."""
+
     id: int
     params: Params
+    start: str | None = None
 
 
 @dataclass
@@ -87,7 +90,7 @@ def evaluate(problem: Problem, request: Request) -> Evaluation:
     outcomes: list[WorldOutcome] = []
     for w in range(problem.worlds):
         index = request.id * problem.worlds + w
-        world = sample_world(problem.task, problem.seed, index, problem.starts)
+        world = sample_world(problem.task, problem.seed, index, problem.starts, request.start)
         try:
             result = run_episode(
                 problem.task,

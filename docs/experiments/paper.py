@@ -1,0 +1,241 @@
+"""The paper's experiment for one task: learning runs, their fronts and the baselines evaluated
+from known and unknown start configurations, plots and a results table.
+
+    python docs/experiments/paper.py --task peg_in_hole   # or push
+        [--runs 4] [--evaluations 100] [--worlds 3] [--episodes 2] [--workers 2]
+        [--out runs/experiments/<task>]
+
+Seeded throughout (learning run r uses seed r; the evaluations use seed 1000); every step
+resumes from what `--out` already holds, so a stopped experiment continues where it stopped.
+Writes `<out>/results.json`, `<out>/results.md`, `<out>/success.png` (success rates per method
+and start set, box plot) and `<out>/fronts.png` (every run's front).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[2]
+EVAL_SEED = 1000
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--task", required=True, choices=["peg_in_hole", "push"])
+    ap.add_argument("--runs", type=int, default=4)
+    ap.add_argument("--evaluations", type=int, default=100)
+    ap.add_argument("--worlds", type=int, default=3)
+    ap.add_argument("--episodes", type=int, default=2, help="worlds per start when evaluating")
+    ap.add_argument("--random-sets", type=int, default=10)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args()
+
+    from runtime.learning.assessment import (
+        assess,
+        planner_baseline,
+        policy_sets,
+        random_sets,
+        start_names,
+        write_report,
+    )
+    from runtime.learning.loop import learn
+    from runtime.learning.records import RunDirectory
+    from skilang.compiler import compile_file
+
+    task_file = str(ROOT / "tasks" / f"{args.task}.sk")
+    out = args.out or ROOT / "runs" / "experiments" / args.task
+    compiled = compile_file(task_file)
+    assert compiled.scenario is not None and compiled.task is not None
+    objectives = compiled.scenario.objectives
+    known, unknown = start_names(compiled, "known"), start_names(compiled, "unknown")
+
+    def cached(path: Path, make: Any) -> dict[str, Any]:
+        if path.exists():
+            return json.loads(path.read_text())
+        report = make()
+        write_report(report, path.parent, path.name[len("evaluation-") : -len("-all.json")])
+        return report
+
+    wall: dict[str, float] = {}
+    learned: list[dict[str, Any]] = []
+    fronts: list[list[dict[str, Any]]] = []
+    for r in range(args.runs):
+        run = out / f"run-{r}"
+        space_names = [o.name for o in objectives]
+        from runtime.learning.space import SearchSpace
+
+        directory = RunDirectory(run, SearchSpace(compiled.scenario.parameters), space_names)
+        done = len(directory.read()) if directory.evaluations_path.exists() else 0
+        if done < args.evaluations:
+            print(f"learning run {r} ({done}/{args.evaluations} done)", file=sys.stderr)
+            result = learn(
+                task_file,
+                out=None if done else run,
+                resume=run if done else None,
+                evaluations=args.evaluations,
+                worlds=args.worlds,
+                workers=args.workers,
+                seed=r,
+            )
+            wall[f"learn run-{r}"] = result.timing["wall_s"]
+        summary = json.loads((run / "summary.json").read_text())
+        fronts.append(summary["front"])
+        print(
+            f"evaluating the front of run {r} ({len(summary['front'])} solutions)", file=sys.stderr
+        )
+        report = cached(
+            run / "evaluation-policy-all-all.json",
+            lambda run=run: assess(
+                compiled, policy_sets(f"{run}#all"), starts="all", episodes=args.episodes,
+                seed=EVAL_SEED, workers=args.workers, log=run / "workers.log",
+            ),
+        )  # fmt: skip
+        learned.append(report)
+    base = out / "baselines"
+    print("evaluating the baselines", file=sys.stderr)
+    planner = cached(
+        base / "evaluation-planner-all.json",
+        lambda: assess(
+            compiled, [planner_baseline(compiled)], starts="all", episodes=args.episodes,
+            seed=EVAL_SEED, workers=args.workers, log=base / "workers.log",
+        ),
+    )  # fmt: skip
+    rand = cached(
+        base / "evaluation-random-all.json",
+        lambda: assess(
+            compiled, random_sets(compiled, args.random_sets, EVAL_SEED),
+            starts="all", episodes=args.episodes, seed=EVAL_SEED, workers=args.workers,
+            log=base / "workers.log",
+        ),
+    )  # fmt: skip
+
+    chosen = [choose_for_success(rep, objectives) for rep in learned]
+    methods = {
+        "planner": planner["sets"],
+        "random": rand["sets"],
+        "learned (chosen for success)": chosen,
+        "learned (whole fronts)": [s for rep in learned for s in rep["sets"]],
+    }
+    table = {}
+    for method, sets in methods.items():
+        table[method] = {
+            group: stats([rate(s, names) for s in sets])
+            for group, names in (("known", known), ("unknown", unknown))
+        }
+    results = {
+        "task": args.task,
+        "settings": vars(args) | {"out": str(out), "evaluation_seed": EVAL_SEED},
+        "starts": {"known": known, "unknown": unknown},
+        "success": table,
+        "chosen": [
+            {
+                "label": s["label"],
+                "params": s["params"],
+                "known": rate(s, known),
+                "unknown": rate(s, unknown),
+                "learning_success": s["source"]["learning_success_rate"],
+            }
+            for s in chosen
+        ],
+        "front_sizes": [len(f) for f in fronts],
+        "average_front_size": statistics.mean(len(f) for f in fronts),
+        "wall_s": wall,
+    }
+    (out / "results.json").write_text(json.dumps(results, indent=2, default=float))
+    plot(out, methods, known, unknown, fronts, objectives)
+    (out / "results.md").write_text(markdown(results))
+    print(markdown(results))
+    return 0
+
+
+def rate(s: dict[str, Any], names: list[str]) -> float:
+    """A set's success rate over the episodes from the starts `names`."""
+    ok = sum(s["per_start"][n]["successes"] for n in names)
+    total = sum(s["per_start"][n]["episodes"] for n in names)
+    return ok / total if total else 0.0
+
+
+def stats(values: list[float]) -> dict[str, float]:
+    q = statistics.quantiles(values, n=4) if len(values) > 1 else [values[0]] * 3
+    return {"median": statistics.median(values), "q1": q[0], "q3": q[2], "n": len(values)}
+
+
+def choose_for_success(report: dict[str, Any], objectives: Any) -> dict[str, Any]:
+    """The operator's choice from a front, made with learning data only: the solution whose
+    learning evaluation succeeded most often, ties broken by the first objective."""
+    first = objectives[0]
+    sign = 1.0 if first.direction == "maximize" else -1.0
+
+    def key(s: dict[str, Any]) -> tuple[float, float]:
+        value = s["source"]["learning_objectives"][first.name]
+        return (
+            s["source"]["learning_success_rate"],
+            sign * (value if value is not None else -1e300),
+        )
+
+    return max(report["sets"], key=key)
+
+
+def plot(
+    out: Path,
+    methods: dict[str, list[dict[str, Any]]],
+    known: list[str],
+    unknown: list[str],
+    fronts: list[list[dict[str, Any]]],
+    objectives: Any,
+) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shown = ["planner", "random", "learned (chosen for success)"]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    for ax, (group, names) in zip(axes, (("known", known), ("unknown", unknown)), strict=True):
+        data = [[rate(s, names) * 100 for s in methods[m]] for m in shown]
+        ax.boxplot(data, tick_labels=["planner", "random", "learned"])
+        ax.set_title(f"{group} start configurations ({len(names)})")
+        ax.set_ylabel("success rate (%)")
+        ax.set_ylim(-5, 105)
+    fig.tight_layout()
+    fig.savefig(out / "success.png", dpi=100)
+    plt.close(fig)
+    a, b = objectives[0].name, objectives[1].name
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for r, front in enumerate(fronts):
+        pts = sorted((f["objectives"][a], f["objectives"][b]) for f in front)
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=f"run {r}")
+    ax.set_xlabel(f"{a} ({objectives[0].direction})")
+    ax.set_ylabel(f"{b} ({objectives[1].direction})")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "fronts.png", dpi=100)
+    plt.close(fig)
+
+
+def markdown(results: dict[str, Any]) -> str:
+    lines = [
+        f"| {results['task']} | known: median [IQR] | unknown: median [IQR] | n |",
+        "|---|---|---|---|",
+    ]
+    for method, groups in results["success"].items():
+        k, u = groups["known"], groups["unknown"]
+        lines.append(
+            f"| {method} | {k['median'] * 100:.0f} % [{k['q1'] * 100:.0f}-{k['q3'] * 100:.0f}] "
+            f"| {u['median'] * 100:.0f} % [{u['q1'] * 100:.0f}-{u['q3'] * 100:.0f}] | {k['n']} |"
+        )
+    lines.append("")
+    lines.append(
+        f"Front sizes: {results['front_sizes']} (average {results['average_front_size']:.1f})"
+    )
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

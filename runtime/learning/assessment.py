@@ -1,0 +1,194 @@
+"""`skilang evaluate`: parameter sets scored per start configuration, learned or baseline.
+
+A *set* is a labelled parameter assignment: a Pareto solution of a run (`DIR#K`, or every
+one with `DIR#all`), the planner's baseline (the skills' declared defaults: no search motion,
+zero offsets) or random sets drawn uniformly from the learnable ranges. Each set runs
+`episodes` worlds from every start configuration of the chosen start set, with the task's
+randomisation and the given seed: from start j, worlds `j*episodes ... j*episodes +
+episodes-1`, the same worlds for every set (a paired comparison), on the learning loop's
+executor. The report gives, per set, the success rate and mean objective values per start and
+overall; it is written as `evaluation-<what>-<starts>.json` so reports can be rebuilt without
+simulating again.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from concurrent.futures import FIRST_COMPLETED, wait
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from runtime.learning.evaluation import Evaluation, Problem, Request
+from runtime.learning.executor import InlineExecutor, ProcessExecutor
+from runtime.learning.objectives import mean_objectives
+from runtime.learning.space import Params, SearchSpace
+from runtime.world import StartSet
+from skilang.compiler import CompileResult
+
+
+@dataclass(frozen=True)
+class ParameterSet:
+    label: str
+    params: Params
+    source: dict[str, Any]  # where it came from (run, rank, learning success, ...)
+
+
+def start_names(compiled: CompileResult, starts: StartSet) -> list[str]:
+    """The start configurations of `starts` (known / unknown / all), in declaration order."""
+    assert compiled.task is not None
+    names: list[str] = []
+    for s in compiled.task.randomization.starts:
+        pool = {"known": s.known, "unknown": s.unknown, "all": s.known + s.unknown}[starts]
+        names.extend(n for n in pool if n not in names)
+    return names
+
+
+def planner_baseline(compiled: CompileResult) -> ParameterSet:
+    assert compiled.scenario is not None
+    defaults = {p.name: p.default for p in compiled.scenario.parameters}
+    return ParameterSet("planner", {}, {"kind": "planner", "defaults": defaults})
+
+
+def random_sets(compiled: CompileResult, n: int, seed: int) -> list[ParameterSet]:
+    assert compiled.scenario is not None
+    space = SearchSpace(compiled.scenario.parameters)
+    rng = np.random.default_rng([seed, 5])
+    return [
+        ParameterSet(f"random-{i}", space.sample_uniform(rng), {"kind": "random", "index": i})
+        for i in range(n)
+    ]
+
+
+def policy_sets(spec: str) -> list[ParameterSet]:
+    """`DIR#K` or `DIR#all`: Pareto solutions of the run in DIR."""
+    if "#" not in spec:
+        raise ValueError(f"--policy {spec!r}: expected DIR#K or DIR#all")
+    folder, which = spec.rsplit("#", 1)
+    summary = json.loads((Path(folder) / "summary.json").read_text())
+    front = summary["front"]
+    if which == "all":
+        chosen = front
+    else:
+        try:
+            chosen = [front[int(which)]]
+        except (ValueError, IndexError):
+            raise ValueError(
+                f"--policy {spec!r}: the front of {folder} has solutions 0..{len(front) - 1}"
+            ) from None
+    return [
+        ParameterSet(
+            f"{Path(folder).name}#{item['rank']}",
+            dict(item["params"]),
+            {
+                "kind": "learned",
+                "run": str(folder),
+                "rank": item["rank"],
+                "evaluation": item["id"],
+                "learning_success_rate": item["success_rate"],
+                "learning_objectives": item["objectives"],
+            },
+        )
+        for item in chosen
+    ]
+
+
+def assess(
+    compiled: CompileResult,
+    sets: list[ParameterSet],
+    *,
+    starts: StartSet = "all",
+    episodes: int = 3,
+    seed: int = 1,
+    workers: int | None = None,
+    episode_s: float | None = None,
+    log: Path | None = None,
+) -> dict[str, Any]:
+    """Every set from every start of `starts`, `episodes` randomised worlds each."""
+    assert compiled.task and compiled.tree and compiled.scenario
+    learning = compiled.task.learning
+    horizon = episode_s or (learning.episode_s if learning else 10.0)
+    problem = Problem(
+        task=compiled.task,
+        tree=compiled.tree,
+        scenario=compiled.scenario,
+        seed=seed,
+        worlds=episodes,
+        horizon_s=horizon,
+        starts="all",
+    )
+    names = start_names(compiled, starts)
+    if not names:
+        raise ValueError(f"the task has no {starts} start configurations")
+    jobs = [(s, start) for s in range(len(sets)) for start in names]
+    n_workers = workers or (os.cpu_count() or 1)
+    if log is not None:
+        log.parent.mkdir(parents=True, exist_ok=True)
+    executor = (
+        InlineExecutor(problem, log) if n_workers <= 1 else ProcessExecutor(problem, n_workers, log)
+    )
+    results: dict[tuple[int, str], Evaluation] = {}
+    try:
+        pending = {}
+        queue = list(enumerate(jobs))
+        while queue or pending:
+            while queue and len(pending) < n_workers:
+                _, (s, start) = queue.pop(0)
+                # the id picks the worlds: every set meets the same worlds from a start
+                request = Request(names.index(start), sets[s].params, start)
+                pending[executor.submit(request)] = (s, start)
+            done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+            for future in done:
+                results[pending.pop(future)] = future.result()
+    finally:
+        executor.shutdown()
+    objective_names = [o.name for o in compiled.scenario.objectives]
+    report_sets = []
+    for s, pset in enumerate(sets):
+        per_start = {}
+        outcomes = []
+        for start in names:
+            ev = results[s, start]
+            outcomes.extend(ev.worlds)
+            per_start[start] = {
+                "success_rate": ev.success_rate,
+                "successes": ev.successes,
+                "episodes": len(ev.worlds),
+                "statuses": [w.status for w in ev.worlds],
+                "objectives": ev.objectives,
+            }
+        successes = sum(1 for w in outcomes if w.success)
+        report_sets.append(
+            {
+                "label": pset.label,
+                "params": pset.params,
+                "source": pset.source,
+                "success_rate": successes / len(outcomes) if outcomes else 0.0,
+                "successes": successes,
+                "episodes": len(outcomes),
+                "objectives": mean_objectives([w.objectives for w in outcomes], objective_names),
+                "per_start": per_start,
+            }
+        )
+    return {
+        "task": compiled.task.name,
+        "starts": starts,
+        "start_names": names,
+        "episodes_per_start": episodes,
+        "seed": seed,
+        "episode_s": horizon,
+        "sets": report_sets,
+    }
+
+
+def write_report(report: dict[str, Any], folder: Path, what: str) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    safe = "".join(c if c.isalnum() or c in "-_" else "-" for c in what)
+    path = folder / f"evaluation-{safe}-{report['starts']}.json"
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(report, indent=2, default=float))
+    tmp.replace(path)
+    return path
