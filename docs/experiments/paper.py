@@ -2,7 +2,7 @@
 from known and unknown start configurations, plots and a results table.
 
     python docs/experiments/paper.py --task peg_in_hole   # or push
-        [--runs 4] [--evaluations 100] [--worlds 3] [--episodes 2] [--workers 2]
+        [--runs 4] [--evaluations 100] [--worlds 7] [--episodes 2] [--workers 2]
         [--out runs/experiments/<task>]
 
 Seeded throughout (learning run r uses seed r; the evaluations use seed 1000); every step
@@ -29,7 +29,7 @@ def main() -> int:
     ap.add_argument("--task", required=True, choices=["peg_in_hole", "push"])
     ap.add_argument("--runs", type=int, default=4)
     ap.add_argument("--evaluations", type=int, default=100)
-    ap.add_argument("--worlds", type=int, default=3)
+    ap.add_argument("--worlds", type=int, default=7, help="worlds per learning evaluation")
     ap.add_argument("--episodes", type=int, default=2, help="worlds per start when evaluating")
     ap.add_argument("--random-sets", type=int, default=10)
     ap.add_argument("--workers", type=int, default=2)
