@@ -16,7 +16,7 @@ from skilang import __version__
 if TYPE_CHECKING:
     from skilang.diagnostics import Diagnostic, SourceCache
 
-BUILTIN_COMMANDS = ("check", "compile")
+BUILTIN_COMMANDS = ("check", "compile", "fmt")
 
 
 def _parser(plugins: bool = True) -> argparse.ArgumentParser:
@@ -77,6 +77,21 @@ def _parser(plugins: bool = True) -> argparse.ArgumentParser:
         help="summary and diagnostics as text (default) or JSON on stdout",
     )
     k.set_defaults(func=_cmd_compile)
+
+    f = sub.add_parser(
+        "fmt",
+        help="format task files in the canonical layout",
+        description="Rewrite task files in the canonical layout (comments kept, meaning "
+        "unchanged; see docs/editors.md). A file with a syntax error is left untouched and its "
+        "diagnostic printed.",
+    )
+    f.add_argument("files", nargs="+", metavar="FILE")
+    f.add_argument(
+        "--check",
+        action="store_true",
+        help="change nothing; list the files that are not formatted and exit 1 if any",
+    )
+    f.set_defaults(func=_cmd_fmt)
     if plugins:
         _register_plugins(sub)
     return p
@@ -132,6 +147,41 @@ def _cmd_check(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return 1 if failed else 0
+
+
+def _cmd_fmt(args: argparse.Namespace) -> int:
+    from skilang.diagnostics import SourceCache, render_text
+    from skilang.formatter import format_text
+    from skilang.parser import parse
+
+    failed = unformatted = False
+    for path in args.files:
+        try:
+            with open(path, encoding="utf-8", newline="") as fh:
+                text = fh.read()
+        except (OSError, UnicodeDecodeError) as exc:
+            print(f"error: {path}: {exc}", file=sys.stderr)
+            failed = True
+            continue
+        _, diagnostics = parse(text, path)
+        if diagnostics:
+            sources = SourceCache()
+            sources.add(path, text)
+            for d in diagnostics:
+                print(render_text(d, sources), file=sys.stderr)
+            failed = True
+            continue
+        formatted = format_text(text)
+        if formatted == text:
+            continue
+        unformatted = True
+        if args.check:
+            print(f"would reformat {path}")
+        else:
+            with open(path, "w", encoding="utf-8", newline="") as fh:
+                fh.write(formatted)
+            print(f"formatted {path}")
+    return 1 if failed or (args.check and unformatted) else 0
 
 
 def _cmd_compile(args: argparse.Namespace) -> int:
