@@ -16,7 +16,7 @@ from skilang import __version__
 if TYPE_CHECKING:
     from skilang.diagnostics import Diagnostic, SourceCache
 
-BUILTIN_COMMANDS = ("check", "compile", "fmt")
+BUILTIN_COMMANDS = ("check", "compile", "fmt", "lsp")
 
 
 def _parser(plugins: bool = True) -> argparse.ArgumentParser:
@@ -92,6 +92,14 @@ def _parser(plugins: bool = True) -> argparse.ArgumentParser:
         help="change nothing; list the files that are not formatted and exit 1 if any",
     )
     f.set_defaults(func=_cmd_fmt)
+
+    s = sub.add_parser(
+        "lsp",
+        help="run the language server on stdio (for editors)",
+        description="The skilang language server (LSP over stdin/stdout): diagnostics, hover, "
+        "completion, go to definition and document symbols. See docs/editors.md.",
+    )
+    s.set_defaults(func=_cmd_lsp)
     if plugins:
         _register_plugins(sub)
     return p
@@ -147,6 +155,15 @@ def _cmd_check(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return 1 if failed else 0
+
+
+def _cmd_lsp(args: argparse.Namespace) -> int:
+    import gc
+
+    gc.enable()  # a long-running command
+    from skilang.lsp import main as lsp_main
+
+    return lsp_main()
 
 
 def _cmd_fmt(args: argparse.Namespace) -> int:
