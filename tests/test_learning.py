@@ -196,31 +196,32 @@ def _rows(path: Path) -> list[dict[str, str]]:
 def test_a_killed_run_resumes_without_loss_or_repeats(tmp_path: Path) -> None:
     """kill -9 in the middle of a real run (2 workers); --resume completes the budget; the
     completed evaluations before the kill are kept unchanged and no id repeats."""
+    BUDGET = 24  # ~0.4 s per evaluation: the kill lands mid-run
     out = tmp_path / "run"
     cmd = [
         sys.executable, "-m", "skilang.cli", "learn", "tasks/peg_in_hole.sk", "--evaluations",
-        "8", "--worlds", "1", "--episode", "3", "--workers", "2", "--optimizer", "random",
-        "--out", str(out), "--quiet",
+        str(BUDGET), "--worlds", "2", "--episode", "6", "--workers", "2", "--optimizer",
+        "random", "--out", str(out), "--quiet",
     ]  # fmt: skip
     proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True)
     deadline = time.time() + 240
     while time.time() < deadline:
         if (out / "evaluations.csv").exists() and len(_rows(out)) >= 3:
             break
-        time.sleep(0.2)
+        time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     before = _rows(out)
-    assert 3 <= len(before) < 8
+    assert 3 <= len(before) < BUDGET
     r = skilang("learn", "--resume", str(out), "--quiet", timeout=600)
     assert r.returncode == 0, r.stderr
     after = _rows(out)
-    assert len(after) == 8
+    assert len(after) == BUDGET
     assert after[: len(before)] == before
     ids = [int(row["id"]) for row in after]
     assert len(set(ids)) == len(ids)
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["evaluations"] == 8 and summary["front"]
+    assert summary["evaluations"] == BUDGET and summary["front"]
     for name in ("pareto.csv", "pareto.png", "progress.png", "run.json", "plan.txt", "bt.xml"):
         assert (out / name).exists(), name
     # the operator's choice, listed and run
