@@ -123,3 +123,23 @@ def test_language_server_over_stdio(tmp_path: Path) -> None:
     assert {"s", "mm", "N"} <= units
     names = {s.name for s in r["symbols"]}  # type: ignore[union-attr]
     assert {"box", "peg", "arm", "home"} <= names
+
+
+def test_hover_on_a_skill_shows_signature_conditions_and_parameters() -> None:
+    from skilang.lsp import Document, _index, completions, hover_text
+
+    text = TASK.read_text()
+    result = check_file(str(TASK), text)
+    doc = Document(str(TASK), text, result, _index(result))
+    shown = hover_text(doc, "peg_insertion")
+    assert shown is not None
+    assert "skill peg_insertion(" in shown
+    assert "pre: " in shown and "post: " in shown and "inserted(" in shown
+    assert "learn `force`: real in [-10, 0] N" in shown
+    assert "param `insertion_depth`" in shown
+    predicate = hover_text(doc, "inserted")
+    assert predicate is not None and "predicate inserted(" in predicate
+    # in the world block: types, predicates and objects are offered
+    line = next(i for i, s in enumerate(text.splitlines()) if s.strip().startswith("at(arm"))
+    labels = {c.label for c in completions(doc, line, 4)}
+    assert {"HoleBox", "holding", "box"} <= labels
