@@ -18,6 +18,8 @@ from pathlib import Path
 
 from runtime.learning.loop import learn
 from runtime.learning.records import RunDirectory
+from runtime.learning.space import SearchSpace
+from skilang.compiler import compile_file
 
 WINDOWS = ((1, 25), (26, 100), (101, 400), (401, 10_000))
 
@@ -40,7 +42,10 @@ def main() -> int:
         workers=args.workers,
         optimizer=args.optimizer,
     )
-    rows = RunDirectory(out, _space(result), _names(result)).read()
+    compiled = compile_file(args.task)
+    assert compiled.scenario is not None
+    space = SearchSpace(compiled.scenario.parameters)
+    rows = RunDirectory(out, space, [o.name for o in compiled.scenario.objectives]).read()
     print(
         f"{args.task}: {len(rows)} evaluations x {args.worlds} worlds, "
         f"optimizer {result.summary['settings']['optimizer']}, {args.workers} worker(s)"
@@ -66,19 +71,6 @@ def main() -> int:
     )
     print(f"  run directory: {out}")
     return 0
-
-
-def _space(result):  # type: ignore[no-untyped-def]
-    from runtime.learning.space import SearchSpace
-    from skilang.compiler import compile_file
-
-    compiled = compile_file(result.summary["settings"]["task_file"])
-    assert compiled.scenario is not None
-    return SearchSpace(compiled.scenario.parameters)
-
-
-def _names(result) -> list[str]:  # type: ignore[no-untyped-def]
-    return [o["name"] for o in result.summary["objectives"]]
 
 
 if __name__ == "__main__":

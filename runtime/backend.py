@@ -174,11 +174,3 @@ class SimulationBackend:
 
     def _pinocchio_state(self) -> RobotState:
         return self.robot.state(self._qpos[:NQ], self._qvel[:NQ])
-
-    def contact_force(self) -> np.ndarray:
-        """Net contact force (N, world) the world exerts on the tool, from the scene's
-        contact sensor (zeros without a tool)."""
-        adr = self.scene.contact_sensor
-        if adr < 0:
-            return np.zeros(3)
-        return -self.data.sensordata[adr : adr + 3]

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import skilang
+from helpers import SEARCH, skilang
 
 from runtime.control_adapter import make_controller
 from runtime.episode import Rates, run_episode
@@ -30,11 +30,6 @@ from runtime.world import sample_world
 from skilang.compiler import CompileResult, compile_file
 
 ROOT = Path(__file__).resolve().parent.parent
-SEARCH = {
-    "peg_insertion.force": -3.0,
-    "peg_insertion.radius": 0.012,
-    "peg_insertion.path_velocity": 0.03,
-}
 
 
 @pytest.fixture(scope="module")
@@ -170,7 +165,7 @@ def test_ending_early_does_not_change_an_objective(peg: CompileResult) -> None:
     )
     n = round(horizon / rates.control_dt)
     full = replace(result, trace=_padded(result.trace, n))
-    view = EpisodeView(peg.task, full, world)
+    view = EpisodeView(peg.task, full)
     scale = rates.control_dt / REWARD_STEP_S
     for objective in peg.scenario.objectives:
         expected = 0.0
@@ -289,7 +284,7 @@ def test_reward_terms_follow_their_formulas() -> None:
 
     compiled, world, result = _synthetic("push.sk", 4, success=True)
     task, tr = compiled.task, result.trace
-    view = EpisodeView(task, result, world)
+    view = EpisodeView(task, result)
     goal = world.obj("push_goal").position
     size = world.vector("crate", "size")
     tr.tool[:] = goal + np.array([0.0, 0.0, 0.1])
@@ -324,11 +319,11 @@ def test_reward_terms_follow_their_formulas() -> None:
     result.trace.tool[0] = top - np.array([0.0, 0.0, 0.01])  # in the hole
     result.trace.tool[1] = top + np.array([0.03, 0.0, 0.04])  # 5 cm from the hole's top
     box = compute(
-        EpisodeView(compiled.task, result, world),
+        EpisodeView(compiled.task, result),
         RewardTerm(name="ee_distance_to_box", args={"width": 2.0, "min_dist": 0.006}),
     )
     assert box.steps == pytest.approx([1 / (2 * 0.006), 1 / (2 * (0.05 + 0.006))])
-    no = compute(EpisodeView(compiled.task, result, world), RewardTerm(name="task_completion"))
+    no = compute(EpisodeView(compiled.task, result), RewardTerm(name="task_completion"))
     assert no.tail == 0.0
 
 

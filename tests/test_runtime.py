@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import skilang
+from helpers import SEARCH, skilang
 
 from runtime.control_adapter import make_controller
 from runtime.episode import run_episode
@@ -17,12 +17,6 @@ from skilang.compiler import CompileResult, compile_file
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.slow
-
-SEARCH = {
-    "peg_insertion.force": -3.0,
-    "peg_insertion.radius": 0.012,
-    "peg_insertion.path_velocity": 0.03,
-}
 
 
 @pytest.fixture(scope="module")

@@ -74,11 +74,3 @@ class ControlContext:
     def r_mat(self) -> np.ndarray:
         """R (6x6) of B = Q R; R^T R = Lambda^-1."""
         return np.triu(self.q_mat.T @ self.b_mat)
-
-    def solve_chol(self, rhs: np.ndarray) -> np.ndarray:
-        """L^-1 rhs."""
-        return self.chol_inv @ rhs
-
-    def solve_mass(self, rhs: np.ndarray) -> np.ndarray:
-        """M^-1 rhs = L^-T L^-1 rhs."""
-        return self.chol_inv.T @ (self.chol_inv @ rhs)

@@ -130,13 +130,6 @@ class ImpedanceTarget:
         kwargs.setdefault("rest_posture", state.q)
         return cls(state.position, state.rotation, **kwargs)  # type: ignore[arg-type]
 
-    def stiffness(self, out: np.ndarray | None = None) -> np.ndarray:
-        """K as a 6-vector: (N/m) x 3 then (Nm/rad) x 3."""
-        out = np.empty(6) if out is None else out
-        out[:3] = self.translational_stiffness
-        out[3:] = self.rotational_stiffness
-        return out
-
     def damping(self, out: np.ndarray | None = None) -> np.ndarray:
         """D as a 6-vector: (N s/m) x 3 then (Nm s/rad) x 3, D_i = max(zeta 2 sqrt(K_i), floor)."""
         out = np.empty(6) if out is None else out

@@ -134,18 +134,11 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
 
 def policy_parameters(spec: str) -> dict[str, Any]:
     """`DIR#K` -> the parameters (SI) of Pareto solution K of the run in DIR."""
-    if "#" not in spec:
-        raise ValueError(f"--policy {spec!r}: expected DIR#K (K: a rank from skilang pareto)")
-    folder, rank = spec.rsplit("#", 1)
-    summary = json.loads((Path(folder) / "summary.json").read_text())
-    front = summary["front"]
-    try:
-        k = int(rank)
-        return dict(front[k]["params"])
-    except (ValueError, IndexError):
-        raise ValueError(
-            f"--policy {spec!r}: the front of {folder} has solutions 0..{len(front) - 1}"
-        ) from None
+    from runtime.learning.assessment import policy_sets
+
+    if spec.endswith("#all"):
+        raise ValueError(f"--policy {spec!r}: run one solution (DIR#K); evaluate runs them all")
+    return dict(policy_sets(spec)[0].params)
 
 
 def register_evaluate(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

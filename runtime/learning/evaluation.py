@@ -11,8 +11,7 @@ from __future__ import annotations
 
 import time
 import traceback
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 from runtime.control_adapter import make_controller
 from runtime.episode import Rates, run_episode
@@ -35,7 +34,6 @@ class Problem:
     worlds: int
     horizon_s: float
     starts: StartSet = "known"
-    fixed: dict[str, Any] = field(default_factory=dict)  # parameters held fixed (SI)
 
     @property
     def objective_names(self) -> list[str]:
@@ -86,7 +84,7 @@ def evaluate(problem: Problem, request: Request) -> Evaluation:
     """Runs `request.params` in the problem's W worlds for evaluation `request.id`."""
     t0 = time.perf_counter()
     rates = Rates()
-    params = {**problem.fixed, **request.params}
+    params = request.params
     outcomes: list[WorldOutcome] = []
     for w in range(problem.worlds):
         index = request.id * problem.worlds + w

@@ -27,6 +27,7 @@ from runtime.learning.plots import write_plots
 from runtime.learning.records import RunDirectory, RunSettings
 from runtime.learning.space import SearchSpace
 from runtime.learning.summary import (
+    best_values,
     front_of,
     hypervolume_curve,
     losses_of,
@@ -141,11 +142,9 @@ def learn(
     space = SearchSpace(scenario.parameters)
     names = [o.name for o in scenario.objectives]
     run = RunDirectory(run_path, space, names)
+    run.write_settings(settings)
     if resume is None:
-        run.write_settings(settings)
         write_outputs(compiled, run_path)
-    else:
-        run.write_settings(settings)
     problem = Problem(
         task=compiled.task,
         tree=compiled.tree,
@@ -270,12 +269,11 @@ class _Loop:
             elapsed = time.perf_counter() - self.started
             new = len(self.evaluations) - self.resumed
             left = self.settings.evaluations - len(self.evaluations)
-            summary = summary_dict(self.evaluations, self.objectives, front, {}, {})
             self.on_progress(
                 Progress(
                     done=len(self.evaluations),
                     budget=self.settings.evaluations,
-                    best=summary["best"],
+                    best=best_values(self.evaluations, self.objectives),
                     front_size=len(front.evaluations),
                     elapsed_s=elapsed,
                     eta_s=elapsed / new * left if new else None,

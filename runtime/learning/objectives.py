@@ -10,7 +10,7 @@ never changes an objective. An unstable episode's non-finite rows are dropped fi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import replace
 
 import numpy as np
 
@@ -22,17 +22,6 @@ from skilang.model import Objective, TaskModel
 REWARD_STEP_S = 0.1
 
 
-@dataclass(frozen=True)
-class Direction:
-    """Optimisers minimise a loss: loss = -value for a maximised objective."""
-
-    sign: float
-
-    @staticmethod
-    def of(objective: Objective) -> Direction:
-        return Direction(-1.0 if objective.direction == "maximize" else 1.0)
-
-
 def finite_prefix(result: EpisodeResult) -> EpisodeResult:
     """The episode with its trace cut before the first non-finite row (after instability)."""
     tr = result.trace
@@ -42,8 +31,6 @@ def finite_prefix(result: EpisodeResult) -> EpisodeResult:
     bad = np.flatnonzero(~rows)
     if bad.size == 0:
         return result
-    from dataclasses import replace
-
     return replace(result, trace=tr.trim(int(bad[0])))
 
 
@@ -57,7 +44,7 @@ def episode_objectives(
     """Each objective's value for one episode (its declared sense: larger is better for a
     maximised one)."""
     result = finite_prefix(result)
-    view = EpisodeView(task, result, result.world)
+    view = EpisodeView(task, result)
     n_horizon = round(horizon_s / control_dt)
     scale = control_dt / REWARD_STEP_S
     values: dict[str, float] = {}

@@ -29,11 +29,14 @@ class RewardError(Exception):
 
 @dataclass(frozen=True)
 class EpisodeView:
-    """What a term reads: the task, the episode (trace, status) and its (true) world."""
+    """What a term reads: the task and the episode (trace, status, its true world)."""
 
     task: TaskModel
     result: EpisodeResult
-    world: WorldInstance
+
+    @property
+    def world(self) -> WorldInstance:
+        return self.result.world
 
 
 @dataclass(frozen=True)

@@ -92,6 +92,16 @@ def write_front(path: Path, front: Front, objectives: list[Objective], names: li
             )
 
 
+def best_values(evaluations: list[Evaluation], objectives: list[Objective]) -> dict[str, float]:
+    """The best value of each objective over the evaluations (in its declared sense)."""
+    best = {}
+    for o in objectives:
+        vals = [e.objectives[o.name] for e in evaluations if math.isfinite(e.objectives[o.name])]
+        if vals:
+            best[o.name] = max(vals) if o.direction == "maximize" else min(vals)
+    return best
+
+
 def summary_dict(
     evaluations: list[Evaluation],
     objectives: list[Objective],
@@ -99,11 +109,7 @@ def summary_dict(
     settings: dict[str, Any],
     timing: dict[str, float],
 ) -> dict[str, Any]:
-    best = {}
-    for o in objectives:
-        vals = [e.objectives[o.name] for e in evaluations if math.isfinite(e.objectives[o.name])]
-        if vals:
-            best[o.name] = max(vals) if o.direction == "maximize" else min(vals)
+    best = best_values(evaluations, objectives)
     return {
         "settings": settings,
         "evaluations": len(evaluations),

@@ -43,9 +43,6 @@ class CartesianImpedanceTask(Task):
         self.wrench = np.zeros(6)
         self.error = np.zeros(6)
 
-    def set_target(self, target: ImpedanceTarget) -> None:
-        self.target = target
-
     def add_cost(self, ctx: ControlContext, qp: QPProblem) -> None:
         if self.target is None or ctx.state is None:
             raise RuntimeError("CartesianImpedanceTask needs a target and a state")
@@ -53,9 +50,3 @@ class CartesianImpedanceTask(Task):
         kernels.add_cartesian_cost(
             ctx.task_inertia, ctx.state.jac, self.wrench, self.weight, qp.P, qp.q
         )
-
-    def desired_acceleration(self, ctx: ControlContext) -> np.ndarray:
-        """a_des = Lambda^-1 F + dJ dq (6,): m/s^2 and rad/s^2, world frame (for diagnostics)."""
-        if ctx.state is None or ctx.state.djac_dq is None:
-            raise RuntimeError("no state, or a state without dJ/dt dq")
-        return ctx.b_mat.T @ (ctx.b_mat @ self.wrench) + ctx.state.djac_dq

@@ -38,9 +38,6 @@ class PostureTask(Task):
         self.target: ImpedanceTarget | None = None
         self.torque = np.zeros(7)
 
-    def set_target(self, target: ImpedanceTarget) -> None:
-        self.target = target
-
     def add_cost(self, ctx: ControlContext, qp: QPProblem) -> None:
         if self.target is None or ctx.state is None:
             raise RuntimeError("PostureTask needs a target and a state")

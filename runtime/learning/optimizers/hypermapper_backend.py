@@ -30,6 +30,15 @@ from runtime.learning.optimizers.base import Losses, Optimizer, Suggestion
 from runtime.learning.space import Params, SearchSpace
 
 
+def _jittered(index: int, losses: list[float]) -> list[float]:
+    """The losses of result `index` moved by a deterministic 1e-9 relative: never two equal
+    values of an objective, which would crash HyperMapper's GP (a constant objective)."""
+    return [
+        v + 1e-9 * (1 + abs(v)) * (((index * 7919 + j * 104729) % 997) / 997 - 0.5)
+        for j, v in enumerate(losses)
+    ]
+
+
 def _safe(name: str) -> str:
     return re.sub(r"[^0-9a-zA-Z_-]", "__", name)
 
@@ -68,7 +77,6 @@ class HyperMapperOptimizer(Optimizer):
         self._next_key = 0
         self._restarts = 0
         self._fallback = False
-        self._jitter = np.random.default_rng([seed, 3])
 
     # ---- child process ------------------------------------------------------------------
     def _config(self) -> Path:
@@ -125,10 +133,7 @@ class HyperMapperOptimizer(Optimizer):
             w = csv.writer(f)
             w.writerow([*self._names.values(), *self._objectives, "Timestamp"])
             for i, (params, losses) in enumerate(self._told()):
-                jittered = [
-                    v + 1e-9 * (1 + abs(v)) * ((i * 7919) % 997 / 997 - 0.5) for v in losses
-                ]
-                w.writerow([*(params[n] for n in self._names), *jittered, i])
+                w.writerow([*(params[n] for n in self._names), *_jittered(i, losses), i])
 
     def _start(self) -> None:
         config = str(self._config())
@@ -205,11 +210,9 @@ class HyperMapperOptimizer(Optimizer):
         self._out[key] = losses
         if self._batch or any(v == "" for v in self._out.values()):
             return
-        told = self._told()[-len(self._out) :]
-        rows = [
-            [v + 1e-9 * (1 + abs(v)) * float(self._jitter.uniform(-1, 1)) for v in loss]
-            for _, loss in told
-        ]
+        told = self._told()
+        first = len(told) - len(self._out)
+        rows = [_jittered(first + k, loss) for k, (_, loss) in enumerate(told[first:])]
         try:
             assert self._proc is not None and self._proc.stdin is not None
             self._proc.stdin.write(json.dumps(rows) + "\n")
