@@ -3,8 +3,12 @@ project root) and the hand-picked peg search of docs/runtime.md."""
 
 from __future__ import annotations
 
+import csv
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -25,3 +29,39 @@ def skilang(*args: str, cwd: Path = ROOT, timeout: float = 300) -> subprocess.Co
         text=True,
         timeout=timeout,
     )
+
+
+def rows(run: Path) -> list[dict[str, str]]:
+    """The rows of a run's evaluations.csv."""
+    with (run / "evaluations.csv").open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def kill_and_resume(out: Path, budget: int, *options: str) -> list[dict[str, str]]:
+    """Starts a real peg learning run (random search, 2 worlds of 6 s) with `options`, kills
+    its whole process group (kill -9) once 3 evaluations are recorded, resumes it and checks
+    that the budget is complete, the rows before the kill are unchanged and no id repeats.
+    Returns the rows recorded before the kill."""
+    cmd = [
+        sys.executable, "-m", "skilang.cli", "learn", "tasks/peg_in_hole.sk", "--evaluations",
+        str(budget), "--worlds", "2", "--episode", "6", "--optimizer", "random", "--out",
+        str(out), "--quiet", *options,
+    ]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True)
+    deadline = time.time() + 240
+    while time.time() < deadline:
+        if (out / "evaluations.csv").exists() and len(rows(out)) >= 3:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = rows(out)
+    assert 3 <= len(before) < budget
+    resumed = skilang("learn", "--resume", str(out), "--quiet", timeout=600)
+    assert resumed.returncode == 0, resumed.stderr
+    after = rows(out)
+    assert len(after) == budget
+    assert after[: len(before)] == before
+    ids = [int(row["id"]) for row in after]
+    assert len(set(ids)) == len(ids)
+    return before

@@ -3,20 +3,14 @@ and HyperMapper), Pareto fronts, and whole runs of the real pipeline on small bu
 
 from __future__ import annotations
 
-import csv
 import itertools
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import SEARCH, skilang
+from helpers import SEARCH, kill_and_resume, skilang
 
 from runtime.control_adapter import make_controller
 from runtime.episode import Rates, run_episode
@@ -182,39 +176,13 @@ def test_ending_early_does_not_change_an_objective(peg: CompileResult) -> None:
 # ---- whole runs --------------------------------------------------------------------------------
 
 
-def _rows(path: Path) -> list[dict[str, str]]:
-    with (path / "evaluations.csv").open(newline="") as f:
-        return list(csv.DictReader(f))
-
-
 @pytest.mark.slow
 def test_a_killed_run_resumes_without_loss_or_repeats(tmp_path: Path) -> None:
     """kill -9 in the middle of a real run (2 workers); --resume completes the budget; the
     completed evaluations before the kill are kept unchanged and no id repeats."""
     BUDGET = 24  # ~0.4 s per evaluation: the kill lands mid-run
     out = tmp_path / "run"
-    cmd = [
-        sys.executable, "-m", "skilang.cli", "learn", "tasks/peg_in_hole.sk", "--evaluations",
-        str(BUDGET), "--worlds", "2", "--episode", "6", "--workers", "2", "--optimizer",
-        "random", "--out", str(out), "--quiet",
-    ]  # fmt: skip
-    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True)
-    deadline = time.time() + 240
-    while time.time() < deadline:
-        if (out / "evaluations.csv").exists() and len(_rows(out)) >= 3:
-            break
-        time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
-    before = _rows(out)
-    assert 3 <= len(before) < BUDGET
-    r = skilang("learn", "--resume", str(out), "--quiet", timeout=600)
-    assert r.returncode == 0, r.stderr
-    after = _rows(out)
-    assert len(after) == BUDGET
-    assert after[: len(before)] == before
-    ids = [int(row["id"]) for row in after]
-    assert len(set(ids)) == len(ids)
+    kill_and_resume(out, BUDGET, "--workers", "2")
     summary = json.loads((out / "summary.json").read_text())
     assert summary["evaluations"] == BUDGET and summary["front"]
     for name in ("pareto.csv", "pareto.png", "progress.png", "run.json", "plan.txt", "bt.xml"):

@@ -14,7 +14,6 @@ simulating again.
 from __future__ import annotations
 
 import json
-import os
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from runtime.learning.evaluation import Evaluation, Problem, Request
-from runtime.learning.executor import InlineExecutor, ProcessExecutor
+from runtime.learning.executor import make_executor
 from runtime.learning.objectives import mean_objectives
 from runtime.learning.space import Params, SearchSpace
 from runtime.world import StartSet
@@ -106,8 +105,11 @@ def assess(
     workers: int | None = None,
     episode_s: float | None = None,
     log: Path | None = None,
+    executor: str = "local",
+    address: str | None = None,
 ) -> dict[str, Any]:
-    """Every set from every start of `starts`, `episodes` randomised worlds each."""
+    """Every set from every start of `starts`, `episodes` randomised worlds each, on the
+    `executor` (executor.make_executor)."""
     assert compiled.task and compiled.tree and compiled.scenario
     learning = compiled.task.learning
     horizon = episode_s or (learning.episode_s if learning else 10.0)
@@ -124,27 +126,24 @@ def assess(
     if not names:
         raise ValueError(f"the task has no {starts} start configurations")
     jobs = [(s, start) for s in range(len(sets)) for start in names]
-    n_workers = workers or (os.cpu_count() or 1)
     if log is not None:
         log.parent.mkdir(parents=True, exist_ok=True)
-    executor = (
-        InlineExecutor(problem, log) if n_workers <= 1 else ProcessExecutor(problem, n_workers, log)
-    )
+    pool = make_executor(problem, workers, log, executor, address)
     results: dict[tuple[int, str], Evaluation] = {}
     try:
         pending = {}
         queue = list(enumerate(jobs))
         while queue or pending:
-            while queue and len(pending) < n_workers:
+            while queue and len(pending) < pool.workers:
                 _, (s, start) = queue.pop(0)
                 # the id picks the worlds: every set meets the same worlds from a start
                 request = Request(names.index(start), sets[s].params, start)
-                pending[executor.submit(request)] = (s, start)
+                pending[pool.submit(request)] = (s, start)
             done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
             for future in done:
                 results[pending.pop(future)] = future.result()
     finally:
-        executor.shutdown()
+        pool.shutdown()
     objective_names = [o.name for o in compiled.scenario.objectives]
     report_sets = []
     for s, pset in enumerate(sets):

@@ -31,6 +31,7 @@ def register_learn(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
         help="optimiser back end (default: the task's learn block)",
     )
     p.add_argument("--episode", type=float, metavar="S", help="episode length in s")
+    add_executor_options(p)
     where = p.add_mutually_exclusive_group()
     where.add_argument("--out", type=Path, metavar="DIR", help="run directory to create")
     where.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR")
@@ -38,6 +39,21 @@ def register_learn(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     shown.add_argument("--quiet", action="store_true", help="no progress display")
     shown.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_cmd_learn)
+
+
+def add_executor_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--executor",
+        choices=("local", "ray"),
+        help="where evaluations run: processes here (default) or a Ray cluster "
+        "(pip install 'skilang[ray]'); a resumed run keeps its own",
+    )
+    p.add_argument(
+        "--address",
+        metavar="ADDR",
+        help="Ray cluster to use: auto, HOST:6379 or ray://HOST:10001 (default: start a "
+        "local Ray instance)",
+    )
 
 
 def register_pareto(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -79,6 +95,8 @@ def _cmd_learn(args: argparse.Namespace) -> int:
             seed=args.seed,
             optimizer=args.optimizer,
             episode_s=args.episode,
+            executor=args.executor,
+            address=args.address,
             on_progress=display.update if display is not None else None,
         )
     except LearnError as exc:
@@ -160,6 +178,7 @@ def register_evaluate(sub: argparse._SubParsersAction) -> None:  # type: ignore[
     p.add_argument("--seed", type=int, default=1, help="seed of the worlds (default 1)")
     p.add_argument("--workers", type=int, default=None, metavar="K")
     p.add_argument("--episode", type=float, default=None, metavar="S", help="episode length")
+    add_executor_options(p)
     p.add_argument("--out", type=Path, default=None, metavar="DIR", help="where to write")
     p.add_argument("--json", action="store_true", help="the report as JSON on stdout")
     p.set_defaults(func=_cmd_evaluate)
@@ -205,8 +224,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             workers=args.workers,
             episode_s=args.episode,
             log=folder / "workers.log",
+            executor=args.executor or "local",
+            address=args.address,
         )
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     path = write_report(report, folder, what)

@@ -57,6 +57,7 @@ class WorldOutcome:
     objectives: dict[str, float]
     sim_s: float
     message: str = ""
+    wall_s: float = 0.0  # compute seconds of this world's episode (not recorded)
 
 
 @dataclass
@@ -80,39 +81,40 @@ class Evaluation:
         return self.successes / len(self.worlds) if self.worlds else 0.0
 
 
-def evaluate(problem: Problem, request: Request) -> Evaluation:
-    """Runs `request.params` in the problem's W worlds for evaluation `request.id`."""
+def run_world(problem: Problem, request: Request, w: int) -> WorldOutcome:
+    """World `w` (0 <= w < W) of evaluation `request.id`: one episode, never raising."""
     t0 = time.perf_counter()
     rates = Rates()
-    params = request.params
-    outcomes: list[WorldOutcome] = []
-    for w in range(problem.worlds):
-        index = request.id * problem.worlds + w
+    index = request.id * problem.worlds + w
+    try:
         world = sample_world(problem.task, problem.seed, index, problem.starts, request.start)
-        try:
-            result = run_episode(
-                problem.task,
-                problem.tree,
-                world,
-                make_controller,
-                params,
-                problem.horizon_s,
-                rates,
-            )
-            values = episode_objectives(
-                problem.task,
-                problem.scenario.objectives,
-                result,
-                problem.horizon_s,
-                rates.control_dt,
-            )
-            outcomes.append(
-                WorldOutcome(index, result.status, result.success, values, result.duration_s)
-            )
-        except Exception as exc:  # a failing episode is recorded, not raised
-            message = f"{type(exc).__name__}: {exc}"
-            outcomes.append(WorldOutcome(index, "error", False, {}, 0.0, message))
-            traceback.print_exc()
+        result = run_episode(
+            problem.task,
+            problem.tree,
+            world,
+            make_controller,
+            request.params,
+            problem.horizon_s,
+            rates,
+        )
+        values = episode_objectives(
+            problem.task,
+            problem.scenario.objectives,
+            result,
+            problem.horizon_s,
+            rates.control_dt,
+        )
+        outcome = WorldOutcome(index, result.status, result.success, values, result.duration_s)
+    except Exception as exc:  # a failing episode is recorded, not raised
+        outcome = WorldOutcome(index, "error", False, {}, 0.0, f"{type(exc).__name__}: {exc}")
+        traceback.print_exc()
+    outcome.wall_s = time.perf_counter() - t0
+    return outcome
+
+
+def combine(problem: Problem, request: Request, outcomes: list[WorldOutcome]) -> Evaluation:
+    """The evaluation of `request` from its worlds' outcomes (mean objectives over the usable
+    ones; wall_s is the worlds' compute time, wherever they ran)."""
     objectives = mean_objectives([o.objectives for o in outcomes], problem.objective_names)
     errors = [o.message for o in outcomes if o.status == "error"]
     return Evaluation(
@@ -120,7 +122,13 @@ def evaluate(problem: Problem, request: Request) -> Evaluation:
         params=dict(request.params),
         objectives=objectives,
         worlds=outcomes,
-        wall_s=time.perf_counter() - t0,
+        wall_s=sum(o.wall_s for o in outcomes),
         sim_s=sum(o.sim_s for o in outcomes),
         error="; ".join(errors) if len(errors) == len(outcomes) else "",
     )
+
+
+def evaluate(problem: Problem, request: Request) -> Evaluation:
+    """Runs `request.params` in the problem's W worlds for evaluation `request.id`, in turn."""
+    outcomes = [run_world(problem, request, w) for w in range(problem.worlds)]
+    return combine(problem, request, outcomes)

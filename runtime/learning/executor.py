@@ -1,8 +1,8 @@
 """Where evaluations run: a small interface, a local process pool, and an in-process executor.
 
 `Executor.submit(request) -> Future[Evaluation]`; the learning loop waits on the futures as they
-complete. A distributed engine (issue 7: Ray) plugs in by returning futures of its own. The
-pool's workers receive the `Problem` once (initializer), not with every request.
+complete. The Ray executor (runtime/learning/ray_executor.py) plugs in by returning futures of
+its own. The pool's workers receive the `Problem` once (initializer), not with every request.
 """
 
 from __future__ import annotations
@@ -64,6 +64,29 @@ def _init_worker(problem: Problem, log: Path | None) -> None:
 def _run(request: Request) -> Evaluation:
     assert _PROBLEM is not None, "worker not initialised"
     return evaluate(_PROBLEM, request)
+
+
+EXECUTORS = ("local", "ray")
+
+
+def make_executor(
+    problem: Problem,
+    workers: int | None,
+    log: Path | None,
+    kind: str = "local",
+    address: str | None = None,
+) -> Executor:
+    """`kind` "local": `workers` processes here (default: the cores; 1 runs in this process);
+    "ray": Ray tasks on the cluster at `address` (default: a local Ray instance), `workers`
+    evaluations in flight (default: enough for all the cluster's CPUs)."""
+    if kind == "ray":
+        from runtime.learning.ray_executor import RayExecutor
+
+        return RayExecutor(problem, workers, address, log)
+    if kind != "local":
+        raise ValueError(f"unknown executor {kind!r}: one of {', '.join(EXECUTORS)}")
+    n = workers or os.cpu_count() or 1
+    return InlineExecutor(problem, log) if n <= 1 else ProcessExecutor(problem, n, log)
 
 
 class ProcessExecutor:

@@ -9,7 +9,6 @@ optimiser (`observe`) and continues with new ids: nothing completed is lost or r
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, wait
@@ -20,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from runtime.learning.evaluation import Evaluation, Problem, Request, WorldOutcome
-from runtime.learning.executor import Executor, InlineExecutor, ProcessExecutor
+from runtime.learning.executor import Executor, ProcessExecutor, make_executor
 from runtime.learning.optimizers import make_optimizer, resolve
 from runtime.learning.optimizers.base import Optimizer, Suggestion
 from runtime.learning.plots import write_plots
@@ -95,13 +94,17 @@ def learn(
     optimizer: str | None = None,
     episode_s: float | None = None,
     options: dict[str, Any] | None = None,
+    executor: str | None = None,
+    address: str | None = None,
     on_progress: Callable[[Progress], None] | None = None,
     plots_every: int = 25,
 ) -> LearnResult:
     """Runs (or resumes) a learning run; returns its directory, evaluations and summary.
 
     Values not given come from the task's learn block (a resumed run: from its run.json;
-    `evaluations` may raise a resumed run's budget). `options` override the optimiser's."""
+    `evaluations` may raise a resumed run's budget). `options` override the optimiser's.
+    `executor` "local" (default) or "ray" with the cluster's `address` (runtime/learning/
+    executor.py); a resumed run keeps its own unless told otherwise."""
     if resume is not None:
         run_path = Path(resume)
         try:
@@ -110,8 +113,10 @@ def learn(
             raise LearnError(f"{run_path}: not a learning run directory ({exc})") from exc
         if evaluations is not None:
             settings.evaluations = evaluations
-        if workers is not None:
-            settings.workers = workers
+        if executor is not None and executor != settings.executor:
+            settings.executor, settings.address = executor, None
+        if address is not None:
+            settings.address = address
         compiled = _compile(settings.task_file)
     else:
         if task_file is None:
@@ -130,8 +135,10 @@ def learn(
             evaluations=budget.evaluations if evaluations is None else evaluations,
             worlds=budget.worlds if worlds is None else worlds,
             episode_s=budget.episode_s if episode_s is None else episode_s,
-            workers=workers or (os.cpu_count() or 1),
+            workers=workers or 0,  # 0 until the executor says how many it runs
             created=datetime.now(UTC).isoformat(timespec="seconds"),
+            executor=executor or "local",
+            address=address,
         )
         run_path = Path(out) if out is not None else default_run_dir(spec.task_name)
         if (run_path / "evaluations.csv").exists():
@@ -142,9 +149,6 @@ def learn(
     space = SearchSpace(scenario.parameters)
     names = [o.name for o in scenario.objectives]
     run = RunDirectory(run_path, space, names)
-    run.write_settings(settings)
-    if resume is None:
-        write_outputs(compiled, run_path)
     problem = Problem(
         task=compiled.task,
         tree=compiled.tree,
@@ -157,17 +161,33 @@ def learn(
         previous = run.read()
     except ValueError as exc:
         raise LearnError(str(exc)) from exc
-    opt = make_optimizer(
-        settings.optimizer,
-        settings.options,
-        space,
-        len(names),
-        settings.seed,
-        budget=settings.evaluations,
-        workers=settings.workers,
-        workdir=run_path / "optimizer",
-    )
-    return _Loop(run, problem, opt, settings, previous, on_progress, plots_every).run()
+    # a resumed run keeps its pool size unless told otherwise; Ray sizes itself to its cluster
+    keep = settings.workers if resume is not None and settings.executor == "local" else None
+    try:
+        pool = make_executor(
+            problem, workers or keep, run_path / "workers.log", settings.executor, settings.address
+        )
+    except (RuntimeError, ValueError) as exc:  # Ray missing or unreachable, unknown kind
+        raise LearnError(str(exc)) from exc
+    try:
+        settings.workers = pool.workers
+        run.write_settings(settings)  # creates the directory: the executor could start
+        if resume is None:
+            write_outputs(compiled, run_path)
+        opt = make_optimizer(
+            settings.optimizer,
+            settings.options,
+            space,
+            len(names),
+            settings.seed,
+            budget=settings.evaluations,
+            workers=settings.workers,
+            workdir=run_path / "optimizer",
+        )
+    except BaseException:
+        pool.shutdown()
+        raise
+    return _Loop(run, problem, opt, pool, settings, previous, on_progress, plots_every).run()
 
 
 class _Loop:
@@ -176,12 +196,14 @@ class _Loop:
         run: RunDirectory,
         problem: Problem,
         optimizer: Optimizer,
+        executor: Executor,
         settings: RunSettings,
         previous: list[tuple[Evaluation, float]],
         on_progress: Callable[[Progress], None] | None,
         plots_every: int,
     ) -> None:
         self.run_dir, self.problem, self.opt, self.settings = run, problem, optimizer, settings
+        self.executor = executor
         self.objectives = problem.scenario.objectives
         self.on_progress = on_progress
         self.plots_every = max(1, plots_every)
@@ -196,15 +218,9 @@ class _Loop:
     def _losses(self, ev: Evaluation) -> list[float] | None:
         return None if ev.error else losses_of(ev, self.objectives)
 
-    def _executor(self) -> Executor:
-        log = self.run_dir.path / "workers.log"
-        if self.settings.workers <= 1:
-            return InlineExecutor(self.problem, log)
-        return ProcessExecutor(self.problem, self.settings.workers, log)
-
     def run(self) -> LearnResult:
         budget = self.settings.evaluations
-        executor = self._executor()
+        executor = self.executor
         pending: dict[Future[Evaluation], tuple[Suggestion, int, float]] = {}
         sim_wall = 0.0
         try:
@@ -308,6 +324,7 @@ class _Loop:
             "worlds": self.settings.worlds,
             "episode_s": self.settings.episode_s,
             "workers": self.settings.workers,
+            "executor": self.settings.executor,
         }
         summary = summary_dict(self.evaluations, self.objectives, front, settings, timing)
         write_summary(self.run_dir.path, summary)

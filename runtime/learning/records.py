@@ -3,7 +3,7 @@
 Layout (`runs/<task>-<time>/` or `--out DIR`):
 
 - `run.json`: the settings (task file, optimiser and options, seed, budget, worlds, episode
-  length, workers): what `--resume` continues with;
+  length, workers, executor): what `--resume` continues with;
 - `scenario.json` and the compiled artefacts (`domain.pddl`, `problem.pddl`, `plan.txt`,
   `bt.xml`, `bt.txt`);
 - `evaluations.csv`: one row per completed evaluation, appended, flushed and fsynced the moment
@@ -42,6 +42,9 @@ class RunSettings:
     episode_s: float
     workers: int
     created: str
+    # where evaluations run (`--executor`, `--address`); a resumed run may change them
+    executor: str = "local"
+    address: str | None = None
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2)
