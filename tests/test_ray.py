@@ -19,8 +19,6 @@ from runtime.learning.evaluation import Evaluation, Problem, Request, evaluate
 from runtime.learning.ray_executor import RayExecutor
 from skilang.compiler import CompileResult, compile_file
 
-
-
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.slow
 

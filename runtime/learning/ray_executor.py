@@ -1,11 +1,13 @@
 """Evaluations on a Ray cluster: every world episode of an evaluation is one Ray task.
 
 `RayExecutor(problem, address=...)` connects to a running cluster (`address`: "auto", a head
-node's "HOST:6379", or a Ray Client "ray://HOST:10001") or, without one, starts a local Ray
-instance on this machine's cores. The compiled problem is put in the object store once; each
-task gets its reference, runs one world (`evaluation.run_world`) and returns the outcome with
-what the episode printed, which the driver appends to the run's `workers.log` (the workers may
-be on other machines). The evaluation's future completes when all its worlds are back.
+node's "HOST:6379", or a Ray Client "ray://HOST:10001"; default: `RAY_ADDRESS` if set) or,
+without one, starts a private Ray instance on this machine's cores. Inside a process that has
+already called `ray.init` it uses that connection and leaves it open. The compiled problem is
+put in the object store once; each task gets its reference, runs one world
+(`evaluation.run_world`) and returns the outcome with what the episode printed, which the
+driver appends to the run's `workers.log` (the workers may be on other machines). The
+evaluation's future completes when all its worlds are back.
 
 A worker or node that dies mid-episode is not an error of the evaluation: Ray re-runs the task
 elsewhere (`max_retries`, system failures only; an episode's own exception is already recorded
@@ -100,6 +102,7 @@ class RayExecutor:
         self.problem = problem
         self.log = log
         self._owned = False
+        address = address or os.environ.get("RAY_ADDRESS") or None
         if not ray.is_initialized():
             options: dict[str, Any] = {
                 "log_to_driver": False,  # episodes' output goes to workers.log
