@@ -1,7 +1,9 @@
 """Motion generators: reference trajectories for the impedance controller's set point.
 
 Units: m, s, m/s; positions in the world frame. Each generator is stepped once per control
-period with `step(dt)` and returns the reference (or the overlay offset) for that instant.
+period with `step(dt)` and returns the reference (or the overlay offset) for that instant, in
+an array it owns and overwrites at the next step (per-step arithmetic on 3-vectors is done in
+Python floats: numpy's per-call overhead on arrays this small was ~1.5 µs of each 2 ms step).
 """
 
 from __future__ import annotations
@@ -26,12 +28,14 @@ class LinearMotion:
     _length: float = field(init=False)
     _duration: float = field(init=False)
     _t_ramp: float = field(init=False)
+    _out: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         self.start = np.asarray(self.start, dtype=float)
         self.goal = np.asarray(self.goal, dtype=float)
         self._delta = self.goal - self.start
         self._length = float(np.linalg.norm(self._delta))
+        self._out = np.empty(3)
         v = max(self.speed, 1e-6)
         a = max(self.accel, 1e-6)
         if self._length <= v * v / a:  # triangular profile: never reaches full speed
@@ -64,10 +68,13 @@ class LinearMotion:
 
     def step(self, dt: float) -> np.ndarray:
         self.t += dt
+        out = self._out
         if self._length == 0.0:
-            return self.goal.copy()
-        out = self._delta * (self._distance(self.t) / self._length)
-        out += self.start
+            out[:] = self.goal
+            return out
+        f = self._distance(self.t) / self._length
+        (dx, dy, dz), (sx, sy, sz) = self._delta.tolist(), self.start.tolist()
+        out[0], out[1], out[2] = dx * f + sx, dy * f + sy, dz * f + sz
         return out
 
 
@@ -87,11 +94,14 @@ class SpiralOverlay:
     r: float = 0.0
     theta: float = 0.0
     _direction: float = 1.0
+    _out: np.ndarray = field(default_factory=lambda: np.zeros(3), init=False)
 
     def step(self, dt: float) -> np.ndarray:
         """The (x, y, 0) offset (m) to add to the reference."""
+        out = self._out
         if self.radius <= 0.0 or self.velocity <= 0.0:
-            return np.zeros(3)
+            out[0] = out[1] = 0.0
+            return out
         dtheta = self.velocity * dt / (self.r + 0.001)
         self.theta += dtheta
         self.r += self._direction * dtheta * self.distance / (2 * math.pi)
@@ -102,4 +112,5 @@ class SpiralOverlay:
         elif self.r <= 0.0:
             self.r = 0.0
             self._direction = 1.0
-        return np.array([self.r * math.cos(self.theta), self.r * math.sin(self.theta), 0.0])
+        out[0], out[1] = self.r * math.cos(self.theta), self.r * math.sin(self.theta)
+        return out
