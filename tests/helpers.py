@@ -10,6 +10,9 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
+
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -65,3 +68,34 @@ def kill_and_resume(out: Path, budget: int, *options: str) -> list[dict[str, str
     ids = [int(row["id"]) for row in after]
     assert len(set(ids)) == len(ids)
     return before
+
+
+def cmdline(pid: int) -> bytes:
+    """The process's command line (b"" if it is gone); Ray titles its workers ray::<task>."""
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
+def children(pid: int) -> list[int]:
+    """The processes whose parent is `pid` (Linux /proc)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def assert_same_evaluation(a: Any, b: Any) -> None:
+    """Two `Evaluation`s of the same request agree: worlds, statuses, simulated times, values."""
+    assert a.id == b.id and a.params == b.params and a.error == b.error == ""
+    assert [(w.index, w.status, w.sim_s) for w in a.worlds] == [
+        (w.index, w.status, w.sim_s) for w in b.worlds
+    ]
+    assert a.objectives == pytest.approx(b.objectives, rel=1e-12)

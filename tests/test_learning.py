@@ -5,15 +5,20 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
+import signal
+import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import SEARCH, kill_and_resume, skilang
+from helpers import SEARCH, assert_same_evaluation, children, cmdline, kill_and_resume, skilang
 
 from runtime.control_adapter import make_controller
 from runtime.episode import Rates, run_episode
+from runtime.learning.evaluation import Problem, Request, evaluate
+from runtime.learning.executor import ProcessExecutor
 from runtime.learning.objectives import REWARD_STEP_S, episode_objectives
 from runtime.learning.optimizers import make_optimizer
 from runtime.learning.pareto import hypervolume, pareto_indices
@@ -195,6 +200,34 @@ def test_a_killed_run_resumes_without_loss_or_repeats(tmp_path: Path) -> None:
     run = skilang("run", "tasks/peg_in_hole.sk", "--policy", f"{out}#0", "--episode", "3", "--json")
     assert run.returncode == 0, run.stderr
     assert json.loads(run.stdout)["parameters"] == pytest.approx(front[0]["params"])
+
+
+@pytest.mark.slow
+def test_a_dead_pool_worker_costs_no_evaluation(peg: CompileResult) -> None:
+    """kill -9 of one of two pool workers in mid-evaluation breaks the whole pool: both
+    evaluations in flight are run again on a fresh pool and come back complete, equal to the
+    in-process ones."""
+    assert peg.task and peg.tree and peg.scenario
+    problem = Problem(peg.task, peg.tree, peg.scenario, seed=3, worlds=3, horizon_s=18.0)
+    requests = [Request(0, {}), Request(1, dict(SEARCH))]
+    executor = ProcessExecutor(problem, 2)
+    try:
+        futures = [executor.submit(r) for r in requests]
+        deadline = time.time() + 120
+        workers: list[int] = []
+        while len(workers) < 2 and time.time() < deadline:
+            servers = [c for c in children(os.getpid()) if b"forkserver" in cmdline(c)]
+            workers = [w for s in servers for w in children(s)]
+            time.sleep(0.02)
+        assert len(workers) == 2, "the pool's workers did not start"
+        time.sleep(1.0)  # both are inside their first episodes
+        assert not any(f.done() for f in futures)
+        os.kill(workers[0], signal.SIGKILL)
+        results = [f.result(timeout=300) for f in futures]
+    finally:
+        executor.shutdown()
+    for request, got in zip(requests, results, strict=True):
+        assert_same_evaluation(got, evaluate(problem, request))
 
 
 @pytest.mark.slow

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 import ray
-from helpers import SEARCH, kill_and_resume, skilang
+from helpers import SEARCH, assert_same_evaluation, cmdline, kill_and_resume, skilang
 
-from runtime.learning.evaluation import Evaluation, Problem, Request, evaluate
+from runtime.learning.evaluation import Problem, Request, evaluate
 from runtime.learning.ray_executor import RayExecutor
 from skilang.compiler import CompileResult, compile_file
 
@@ -45,26 +45,10 @@ def _problem(peg: CompileResult, worlds: int, horizon_s: float) -> Problem:
     return Problem(peg.task, peg.tree, peg.scenario, seed=3, worlds=worlds, horizon_s=horizon_s)
 
 
-def _same(a: Evaluation, b: Evaluation) -> None:
-    assert a.id == b.id and a.params == b.params and a.error == b.error == ""
-    assert [(w.index, w.status, w.sim_s) for w in a.worlds] == [
-        (w.index, w.status, w.sim_s) for w in b.worlds
-    ]
-    assert a.objectives == pytest.approx(b.objectives, rel=1e-12)
-
-
 def _running_world_tasks() -> list[int]:
     """PIDs of Ray workers executing a world episode now (Ray titles them ray::<function>)."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmdline = (entry / "cmdline").read_bytes()
-            except OSError:
-                continue
-            if cmdline.startswith(b"ray::_world_task"):
-                pids.append(int(entry.name))
-    return pids
+    pids = [int(e.name) for e in Path("/proc").iterdir() if e.name.isdigit()]
+    return [pid for pid in pids if cmdline(pid).startswith(b"ray::_world_task")]
 
 
 def test_ray_evaluations_equal_the_local_ones(cluster: str, peg: CompileResult) -> None:
@@ -80,7 +64,7 @@ def test_ray_evaluations_equal_the_local_ones(cluster: str, peg: CompileResult) 
         executor.shutdown()
     assert ray.is_initialized()  # the executor leaves a cluster it did not start alone
     for request, got in zip(requests, remote, strict=True):
-        _same(got, evaluate(problem, request))
+        assert_same_evaluation(got, evaluate(problem, request))
 
 
 def test_a_killed_worker_is_retried_not_lost(cluster: str, peg: CompileResult) -> None:
@@ -101,7 +85,7 @@ def test_a_killed_worker_is_retried_not_lost(cluster: str, peg: CompileResult) -
     finally:
         executor.shutdown()
     assert all(w.status != "error" for w in got.worlds), [w.message for w in got.worlds]
-    _same(got, evaluate(problem, request))
+    assert_same_evaluation(got, evaluate(problem, request))
 
 
 def test_learning_on_ray_is_killed_and_resumes(cluster: str, tmp_path: Path) -> None:

@@ -10,7 +10,9 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
+import threading
 from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Protocol
 
@@ -91,12 +93,24 @@ def make_executor(
 
 class ProcessExecutor:
     """`workers` processes on this machine (forkserver: workers never inherit the parent's
-    threads or open files, and start in ~0.1 s once the server is up)."""
+    threads or open files, and start in ~0.1 s once the server is up).
 
-    def __init__(self, problem: Problem, workers: int, log: Path | None = None) -> None:
+    A worker that dies (a crash in native code, the OOM killer, kill -9) breaks the whole
+    `ProcessPoolExecutor`: every evaluation in flight fails with it, the innocent ones too, and
+    which one killed it cannot be told. So the first failure of a pool starts a fresh one and
+    each broken evaluation is run again, up to `retries` times; one that keeps breaking its
+    pool fails with BrokenProcessPool (recorded by the caller as a failed evaluation)."""
+
+    def __init__(
+        self, problem: Problem, workers: int, log: Path | None = None, retries: int = 1
+    ) -> None:
         self.problem = problem
         self.workers = max(1, workers)
         self.log = log
+        self.retries = retries
+        self._lock = threading.Lock()
+        self._generation = 0  # pools started so far, minus one
+        self._closed = False
         self._pool = self._start()
 
     def _start(self) -> ProcessPoolExecutor:
@@ -110,15 +124,63 @@ class ProcessExecutor:
         )
 
     def submit(self, request: Request) -> Future[Evaluation]:
-        return self._pool.submit(_run, request)
+        result: Future[Evaluation] = Future()
+        self._launch(request, result, 0)
+        return result
 
-    def restart(self) -> None:
-        """A fresh pool after a worker died (BrokenProcessPool)."""
-        self._pool.shutdown(wait=False, cancel_futures=True)
-        self._pool = self._start()
+    def _launch(self, request: Request, result: Future[Evaluation], attempt: int) -> None:
+        with self._lock:
+            generation, pool = self._generation, self._pool
+        try:
+            inner = pool.submit(_run, request)
+        except BrokenProcessPool as exc:  # broke between the lock and the submit
+            self._broken(request, result, attempt, generation, exc)
+            return
+        except RuntimeError as exc:  # shut down meanwhile
+            result.set_exception(exc)
+            return
+        inner.add_done_callback(
+            lambda done: self._settle(done, request, result, attempt, generation)
+        )
+
+    def _settle(
+        self,
+        done: Future[Evaluation],
+        request: Request,
+        result: Future[Evaluation],
+        attempt: int,
+        generation: int,
+    ) -> None:
+        try:
+            result.set_result(done.result())
+        except BrokenProcessPool as exc:
+            self._broken(request, result, attempt, generation, exc)
+        except BaseException as exc:  # the evaluation's own failure (or a cancel)
+            result.set_exception(exc)
+
+    def _broken(
+        self,
+        request: Request,
+        result: Future[Evaluation],
+        attempt: int,
+        generation: int,
+        exc: BrokenProcessPool,
+    ) -> None:
+        with self._lock:
+            if self._closed or attempt >= self.retries:
+                result.set_exception(exc)
+                return
+            if generation == self._generation:  # the first to see this pool broken
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = self._start()
+                self._generation += 1
+        self._launch(request, result, attempt + 1)
 
     def shutdown(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        with self._lock:
+            self._closed = True
+            pool = self._pool
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 class InlineExecutor:

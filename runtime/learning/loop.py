@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from runtime.learning.evaluation import Evaluation, Problem, Request, WorldOutcome
-from runtime.learning.executor import Executor, ProcessExecutor, make_executor
+from runtime.learning.executor import Executor, make_executor
 from runtime.learning.optimizers import make_optimizer, resolve
 from runtime.learning.optimizers.base import Optimizer, Suggestion
 from runtime.learning.plots import write_plots
@@ -242,7 +242,7 @@ class _Loop:
                 done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
                 for future in done:
                     suggestion, eid, share = pending.pop(future)
-                    ev = self._result(future, eid, suggestion, executor)
+                    ev = self._result(future, eid, suggestion)
                     sim_wall += ev.wall_s
                     t0 = time.perf_counter()
                     self.opt.tell(suggestion.key, suggestion.params, self._losses(ev))
@@ -259,14 +259,11 @@ class _Loop:
         future: Future[Evaluation],
         eid: int,
         suggestion: Suggestion,
-        executor: Executor,
     ) -> Evaluation:
         """The evaluation, or a recorded failure if its worker raised or died."""
         try:
             return future.result()
-        except BrokenProcessPool as exc:
-            if isinstance(executor, ProcessExecutor):
-                executor.restart()
+        except BrokenProcessPool as exc:  # the executor already retried it on a fresh pool
             message = f"worker died: {exc}"
         except Exception as exc:
             message = f"{type(exc).__name__}: {exc}"
