@@ -22,7 +22,6 @@ recorded status) and replaying their torques with bare `mj_step` in a fresh copy
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import random
 import sys
@@ -36,8 +35,6 @@ from episode_bench import replay
 from runtime.control_adapter import make_controller
 from runtime.episode import Rates, run_episode
 from runtime.learning.loop import learn
-from runtime.learning.records import RunDirectory
-from runtime.learning.space import SearchSpace
 from runtime.world import sample_world
 from skilang.compiler import compile_file
 
@@ -76,18 +73,10 @@ def main() -> int:
     compiled = compile_file(args.task)
     assert compiled.task and compiled.tree and compiled.scenario
     task = compiled.task
-    space = SearchSpace(compiled.scenario.parameters)
-    objectives = [o.name for o in compiled.scenario.objectives]
-    records = RunDirectory(out, space, objectives).read()
-    with (out / "evaluations.csv").open(newline="") as f:
-        statuses = {int(r["id"]): r["statuses"] for r in csv.DictReader(f)}
-    simulated = sum(ev.sim_s for ev, _ in records)
-    busy = sum(ev.wall_s for ev, _ in records)
-    episodes = [
-        (ev, int(index), status)
-        for ev, _ in records
-        for index, status in (s.split(":") for s in statuses[ev.id].split(";"))
-    ]
+    records = result.evaluations
+    simulated = sum(ev.sim_s for ev in records)
+    busy = sum(ev.wall_s for ev in records)
+    episodes = [(ev, w.index, w.status) for ev in records for w in ev.worlds]
 
     # the physics alone, on a random sample of the run's own episodes
     rates = Rates()

@@ -28,6 +28,7 @@ class LinearMotion:
     _length: float = field(init=False)
     _duration: float = field(init=False)
     _t_ramp: float = field(init=False)
+    _line: tuple[float, ...] = field(init=False)  # delta then start, as floats
     _out: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
@@ -35,6 +36,7 @@ class LinearMotion:
         self.goal = np.asarray(self.goal, dtype=float)
         self._delta = self.goal - self.start
         self._length = float(np.linalg.norm(self._delta))
+        self._line = (*self._delta.tolist(), *self.start.tolist())
         self._out = np.empty(3)
         v = max(self.speed, 1e-6)
         a = max(self.accel, 1e-6)
@@ -73,7 +75,7 @@ class LinearMotion:
             out[:] = self.goal
             return out
         f = self._distance(self.t) / self._length
-        (dx, dy, dz), (sx, sy, sz) = self._delta.tolist(), self.start.tolist()
+        dx, dy, dz, sx, sy, sz = self._line
         out[0], out[1], out[2] = dx * f + sx, dy * f + sy, dz * f + sz
         return out
 

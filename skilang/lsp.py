@@ -279,13 +279,16 @@ def build_server() -> LanguageServer:
         document = ls.workspace.get_text_document(params.text_document.uri)
         refresh(ls, params.text_document.uri, document.source)
 
+    def pointed(params: lsp.TextDocumentPositionParams) -> tuple[Document, str] | None:
+        """The open document and the word under the cursor, if both exist."""
+        doc = docs.get(params.text_document.uri)
+        name = word_at(doc.text, params.position.line, params.position.character) if doc else None
+        return (doc, name) if doc and name else None
+
     @server.feature(lsp.TEXT_DOCUMENT_HOVER)
     def hover(ls: LanguageServer, params: lsp.HoverParams) -> lsp.Hover | None:
-        doc = docs.get(params.text_document.uri)
-        if doc is None:
-            return None
-        name = word_at(doc.text, params.position.line, params.position.character)
-        text = hover_text(doc, name) if name else None
+        found = pointed(params)
+        text = hover_text(*found) if found else None
         if text is None:
             return None
         return lsp.Hover(contents=lsp.MarkupContent(kind=lsp.MarkupKind.Markdown, value=text))
@@ -300,11 +303,8 @@ def build_server() -> LanguageServer:
 
     @server.feature(lsp.TEXT_DOCUMENT_DEFINITION)
     def definition(ls: LanguageServer, params: lsp.DefinitionParams) -> lsp.Location | None:
-        doc = docs.get(params.text_document.uri)
-        if doc is None:
-            return None
-        name = word_at(doc.text, params.position.line, params.position.character)
-        sym = doc.symbols.get(name) if name else None
+        found = pointed(params)
+        sym = found[0].symbols.get(found[1]) if found else None
         if sym is None:
             return None
         target = sym.node.name.span if hasattr(sym.node, "name") else sym.node.span  # type: ignore[attr-defined]

@@ -39,6 +39,10 @@ class Problem:
     def objective_names(self) -> list[str]:
         return [o.name for o in self.scenario.objectives]
 
+    def world_index(self, request: Request, w: int) -> int:
+        """The seeded world index of world `w` of `request` (fresh worlds every evaluation)."""
+        return request.id * self.worlds + w
+
 
 @dataclass(frozen=True)
 class Request:
@@ -85,7 +89,7 @@ def run_world(problem: Problem, request: Request, w: int) -> WorldOutcome:
     """World `w` (0 <= w < W) of evaluation `request.id`: one episode, never raising."""
     t0 = time.perf_counter()
     rates = Rates()
-    index = request.id * problem.worlds + w
+    index = problem.world_index(request, w)
     try:
         world = sample_world(problem.task, problem.seed, index, problem.starts, request.start)
         result = run_episode(

@@ -34,7 +34,14 @@ from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
-from runtime.learning.evaluation import Evaluation, Problem, Request, WorldOutcome, combine
+from runtime.learning.evaluation import (
+    Evaluation,
+    Problem,
+    Request,
+    WorldOutcome,
+    combine,
+    run_world,
+)
 from runtime.learning.executor import _redirect, _restore
 
 DEFAULT_RETRIES = 3
@@ -69,8 +76,6 @@ def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
 
 def _world_task(problem: Problem, request: Request, w: int) -> tuple[WorldOutcome, str]:
     """Runs in a Ray worker: world `w` of `request`, and the text its native code printed."""
-    from runtime.learning.evaluation import run_world
-
     fd, name = tempfile.mkstemp(prefix="skilang-world-", suffix=".log")
     os.close(fd)
     saved = _redirect(Path(name))
@@ -111,7 +116,7 @@ class RayExecutor:
             if address is None:
                 options |= {"num_cpus": os.cpu_count() or 1, "include_dashboard": False}
                 options["logging_level"] = logging.ERROR  # no banner for a private instance
-            if address is not None:
+            else:
                 _check_reachable(address)
             try:
                 ray.init(address=address, **options)
@@ -136,26 +141,24 @@ class RayExecutor:
             self._inflight[key] = refs
         outcomes: list[WorldOutcome | None] = [None] * n
         result: Future[Evaluation] = Future()
-        left = [n]
 
         def collect(w: int) -> Callable[[Future[Any]], None]:
             def done(world: Future[Any]) -> None:
                 try:
                     outcome, text = world.result()
                 except Exception as exc:  # lost even after Ray's retries
-                    index = request.id * n + w
+                    index = self.problem.world_index(request, w)
                     message = f"lost: {type(exc).__name__}: {exc}".splitlines()[0]
                     outcome, text = WorldOutcome(index, "error", False, {}, 0.0, message), ""
                 with self._lock:
                     outcomes[w] = outcome
                     if text:
                         self._append_log(text)
-                    left[0] -= 1
-                    finished = left[0] == 0
+                    worlds = [o for o in outcomes if o is not None]
+                    finished = len(worlds) == n
                     if finished:
                         self._inflight.pop(key, None)
                 if finished:
-                    worlds = [o for o in outcomes if o is not None]
                     result.set_result(combine(self.problem, request, worlds))
 
             return done
