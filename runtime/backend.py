@@ -14,7 +14,10 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+from skilang.runtime import objects
+from skilang.runtime.gripper import Gripper
 from skilang.runtime.mujoco_state import MujocoStateReader
+from skilang.runtime.objects.base import ORIGIN
 from skilang.runtime.robot import NQ, RobotModel, RobotState
 from skilang.runtime.scene import Scene
 from skilang.runtime.world import WorldInstance, nominal_world
@@ -95,6 +98,12 @@ class SimulationBackend:
         self.tau = np.zeros(NQ)
         #: What the robot believes: the world model without the randomisation's noise.
         self.belief = nominal_world(task, world)
+        #: The objects the robot holds (set by the skills that grasp and release).
+        self.held: set[str] = set()
+        #: The arm's gripper, when its tool has one (runtime/gripper.py).
+        self.gripper = (
+            None if scene.gripper is None else Gripper(self.model, self.data, scene.gripper)
+        )
 
     # ---- what skills read --------------------------------------------------------------
     def tool_position(self) -> np.ndarray:
@@ -105,15 +114,28 @@ class SimulationBackend:
         """The tool tip's linear velocity (m/s, world)."""
         return self.state.jac[:3] @ self.state.dq
 
+    def anchor(self, name: str, which: str = ORIGIN) -> np.ndarray:
+        """Where anchor `which` (runtime/objects/base.py) of object `name` is now (m, world):
+        on its simulated body (a free object where the physics moved it, a mounted one with
+        the flange), else where the simulated world puts it.
+
+        Raises:
+            KeyError: the object has no such anchor; WorldError: it has no position."""
+        so = self.scene.objects.get(name)
+        if so is None:
+            return objects.anchor(self.task, self.world, name, which)
+        body = so.body
+        rotation = self.data.xmat[body].reshape(3, 3)
+        return self.data.xpos[body] + rotation @ (so.pos + so.rot @ so.geometry.anchor(which, name))
+
+    def believed_anchor(self, name: str, which: str = ORIGIN) -> np.ndarray:
+        """Where the world model says anchor `which` of object `name` is (m, world): the
+        skills aim here; the simulated world differs by the randomisation's noise."""
+        return objects.anchor(self.task, self.belief, name, which)
+
     def object_position(self, name: str) -> np.ndarray:
-        """World position (m) of a world object: a simulated body's, else its world-model pose."""
-        body = self.scene.free_bodies.get(name)
-        if body is not None:
-            return self.data.xpos[body].copy()
-        o = self.world.obj(name)
-        if o.position is None:
-            raise KeyError(f"object '{name}' has no position")
-        return o.position.copy()
+        """World position (m) of an object's pose: its simulated body's, else its world pose."""
+        return self.anchor(name, ORIGIN)
 
     def believed_position(self, name: str) -> np.ndarray:
         """Where the world model says an object is (m, world): the skills aim here; the
@@ -124,13 +146,22 @@ class SimulationBackend:
         return o.position.copy()
 
     def object_yaw(self, name: str) -> float:
-        """Rotation of a simulated body about the world z axis (rad)."""
-        body = self.scene.free_bodies[name]
-        m = self.data.xmat[body].reshape(3, 3)
+        """Rotation of an object about the world z axis (rad): its simulated body's, else its
+        world pose's."""
+        so = self.scene.objects.get(name)
+        m = self.data.xmat[so.body].reshape(3, 3) @ so.rot if so else self.world.obj(name).rotation
         return float(np.arctan2(m[1, 0], m[0, 0]))
 
-    def body_com(self, name: str) -> np.ndarray:
-        return self.data.xipos[self.scene.free_bodies[name]].copy()
+    def grasped(self, name: str, held: bool = True) -> None:
+        """Marks object `name` as held by the robot (or, `held=False`, let go): its contacts
+        with the world then count as the robot's (the recorded contact force)."""
+        so = self.scene.objects.get(name)
+        if so is not None and so.free:
+            self.scene.robot_geoms[so.geoms] = 1 if held else 0
+        if held:
+            self.held.add(name)
+        else:
+            self.held.discard(name)
 
     # ---- what skills command -------------------------------------------------------------
     def hold(self) -> None:

@@ -16,11 +16,13 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import mujoco
+import numpy as np
 import py_trees
 from skilang.runtime.backend import Controller, SimulationBackend
 from skilang.runtime.robot import RobotModel
 from skilang.runtime.scene import Scene, build_scene, place_start
 from skilang.runtime.threads import single_threaded_blas
+from skilang.runtime.tool_inertia import tool_inertia
 from skilang.runtime.trace import Trace, TraceRecorder
 from skilang.runtime.world import WorldInstance
 
@@ -97,7 +99,7 @@ def run_episode(
     model, data = scene.model, scene.data
     model.opt.timestep = rates.physics_dt
     place_start(scene, world)
-    robot = _robot_model(scene.tool_offset)
+    robot = controller_model(scene)
     controller = controller_factory(robot, scene)
     backend = SimulationBackend(
         task, world, scene, robot, controller, rates.control_dt, dynamics=dynamics
@@ -111,7 +113,7 @@ def run_episode(
         backend=backend,
     )
     n_control = round(horizon_s / rates.control_dt)
-    recorder = TraceRecorder(data, n_control, scene.free_bodies, scene.contact_sensor)
+    recorder = TraceRecorder(data, n_control, scene.free_bodies, scene.robot_geoms)
     k_phys, k_tick = rates.physics_per_control, rates.controls_per_tick
     control_dt = rates.control_dt
     step1, step2, step = mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_step
@@ -131,7 +133,7 @@ def run_episode(
                 message = "done"
                 if root == Status.FAILURE:
                     leaf = _failed_leaf(bt)
-                    failed = None if leaf is None else str(leaf.name)
+                    failed = None if leaf is None else _step_name(leaf)
                     message = f"{failed}: {leaf.feedback_message}" if leaf else "the tree failed"
                 duration = now
                 break
@@ -179,14 +181,31 @@ def run_episode(
     )
 
 
-_ROBOTS: dict[float, RobotModel] = {}
+_ROBOTS: dict[tuple[object, ...], RobotModel] = {}
 
 
-def _robot_model(tool_offset: float) -> RobotModel:
-    """Pinocchio models by tool offset, built once per process (parsing the MJCF takes ms)."""
-    if tool_offset not in _ROBOTS:
-        _ROBOTS[tool_offset] = RobotModel(tool_offset=tool_offset)
-    return _ROBOTS[tool_offset]
+def controller_model(scene: Scene) -> RobotModel:
+    """The controller's pinocchio model of the scene's robot: its MJCF, the tool point, and
+    the tool's bodies (a gripper) lumped onto the mount body at their start positions. Built
+    once per process for each distinct robot, tool offset and tool inertia (parsing the MJCF
+    takes ms)."""
+    assert scene.robot is not None
+    lumped = tool_inertia(scene.model, scene.data, scene.robot.mount_body)
+    inertia = None if lumped.mass <= 0.0 else lumped
+    params = () if inertia is None else tuple(np.round(inertia.toDynamicParameters(), 12))
+    key = (scene.robot.mjcf, scene.tool_offset, params)
+    if key not in _ROBOTS:
+        _ROBOTS[key] = RobotModel(scene.robot.mjcf, scene.tool_offset, inertia)
+    return _ROBOTS[key]
+
+
+def _step_name(leaf: py_trees.behaviour.Behaviour) -> str:
+    """A failed node's name with the plan step it belongs to, where it has one
+    (`step 2 pick(arm, peg1, slot1, above_slot1)`)."""
+    step = getattr(leaf, "step", None)
+    if step is None:
+        return str(leaf.name)
+    return f"step {step.index} {step.text()}"
 
 
 def _failed_leaf(bt: py_trees.trees.BehaviourTree) -> py_trees.behaviour.Behaviour | None:

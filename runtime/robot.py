@@ -67,13 +67,25 @@ class RobotState:
 
 class RobotModel:
     """Pinocchio's view of the same MJCF file MuJoCo simulates, with an optional tool point
-    `tool_offset` (m) along the flange's z axis."""
+    `tool_offset` (m) along the flange's z axis and an optional `tool_inertia`: the tool's bodies
+    lumped into one inertia in the frame of the body the flange is on (runtime/tool_inertia.py),
+    added to that body's inertia (without it, the tool is massless for the controller)."""
 
-    def __init__(self, xml: Path = IIWA14_XML, tool_offset: float = 0.0) -> None:
+    def __init__(
+        self,
+        xml: Path = IIWA14_XML,
+        tool_offset: float = 0.0,
+        tool_inertia: pin.Inertia | None = None,
+    ) -> None:
         self.xml = xml
         self.model = pin.buildModelFromMJCF(str(xml))
-        self.data = self.model.createData()
         flange = self.model.getFrameId(FLANGE)
+        if tool_inertia is not None:
+            body = self.model.frames[self.model.frames[flange].parentFrame]
+            joint = body.parentJoint
+            lumped = self.model.inertias[joint] + body.placement.act(tool_inertia)
+            self.model.inertias[joint] = lumped
+        self.data = self.model.createData()
         if tool_offset:
             parent = self.model.frames[flange]
             placement = parent.placement * pin.SE3(np.eye(3), np.array([0.0, 0.0, tool_offset]))

@@ -9,6 +9,7 @@ import numpy as np
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import EpisodeResult, run_episode
 from skilang.runtime.scene import build_scene, place_start
+from skilang.runtime.trace import contact_peaks
 from skilang.runtime.world import (
     StartSet,
     WorldError,
@@ -21,6 +22,7 @@ from skilang.runtime.world import (
 )
 
 from skilang import registry
+from skilang.bt.skill_behaviour import declaration_mismatch
 from skilang.bt.spec import TreeSpec
 from skilang.compiler import CompileResult, compile_file
 from skilang.diagnostics import render_text
@@ -45,13 +47,24 @@ def check_runnable(task: TaskModel, tree: TreeSpec, starts: StartSet = "known") 
         RunError: naming the skills, objects, joints or contacts at fault.
     """
     missing: list[str] = []
+    mismatched: list[str] = []
     for skill in dict.fromkeys(node.skill for node in tree.run_nodes()):
         try:
-            registry.implementation(skill)
+            implementation = registry.implementation(skill)
         except registry.MissingImplementation:
             missing.append(skill)
+            continue
         except (LookupError, TypeError, ImportError) as exc:
             raise RunError(str(exc)) from exc
+        declared = task.skill(skill)
+        why = None if declared is None else declaration_mismatch(implementation, declared)
+        if why is not None:
+            mismatched.append(why)
+    if mismatched:
+        raise RunError(
+            f"the installed skill implementations do not fit this task: {'; '.join(mismatched)}"
+            " (rename the task's skill, or install an implementation for it)"
+        )
     if missing:
         raise RunError(
             f"no implementation is installed for the planned skill{'s' if len(missing) > 1 else ''}"
@@ -100,12 +113,19 @@ def resolve_settings(
 
 
 def summarize(result: EpisodeResult) -> dict[str, Any]:
+    """An episode's metrics for `skilang run --json`: the contact-force peaks of the robot side
+    (runtime/trace.py `contact_peaks`: the episode's, the touchdown's and the time of the first
+    contact, s), the largest commanded force (sum of |F_x|, |F_y|, |F_z|, N) and the free
+    objects' final positions (m, world)."""
     trace = result.trace
-    contact = float(np.linalg.norm(trace.contact, axis=1).max()) if len(trace.t) else 0.0
+    peaks = contact_peaks(trace)
     wrench = float(np.abs(trace.wrench[:, :3]).sum(axis=1).max()) if len(trace.t) else 0.0
     final = {k: [round(float(x), 4) for x in v[-1]] for k, v in trace.objects.items() if len(v)}
+    first = peaks.first_contact_s
     return {
-        "max_contact_N": round(contact, 2),
+        "max_contact_N": round(peaks.max_N, 2),
+        "touchdown_N": round(peaks.touchdown_N, 2),
+        "first_contact_s": None if first is None else round(first, 3),
         "max_wrench_N": round(wrench, 2),
         "objects_final_m": final,
     }

@@ -2,8 +2,15 @@
 
 Units and frames: s, m, N, Nm, rad, rad/s; positions and forces in the world frame. Rows are
 control steps; `Trace.trim(n)` keeps the ones actually run. `TraceRecorder.record(n, ...)`
-writes one row with a single compiled call from arrays it took once from MuJoCo's buffers, so
-recording costs about a microsecond per step instead of one numpy call per field.
+writes one row with a single compiled call from arrays it took from MuJoCo's buffers, so
+recording costs a few microseconds per step instead of one numpy call per field.
+
+The `contact` column is the net contact force (N, world frame) the rest of the world exerts on
+the robot side: every geom `g` with `robot_geoms[g] == 1` (the links, the tool, the gripper, and
+an object while the gripper holds it: `SimulationBackend.grasped`). Contacts between two
+robot-side geoms (fingers squeezing a held peg) are internal and not counted. It is summed from
+MuJoCo's contacts and constraint forces of the last physics step of the control step
+(`_contact_force`); `contact_peaks` reduces it to an episode's peak and touchdown peak.
 """
 
 from __future__ import annotations
@@ -15,6 +22,13 @@ import numpy as np
 from numba import njit
 from skilang.runtime.robot import NQ
 
+#: Contact force (N) above which the robot side touches something: the first control step over
+#: it starts the touchdown (a held object's weight stays below it for objects under ~100 g).
+TOUCHDOWN_THRESHOLD_N = 1.0
+#: Seconds after the first touching step within which the touchdown peak is taken: the impact
+#: and the controller's first rebound, before a skill's steady pressing.
+TOUCHDOWN_WINDOW_S = 0.3
+
 
 @dataclass
 class Trace:
@@ -24,7 +38,7 @@ class Trace:
     tool: np.ndarray  # (n, 3) m: the tool point
     reference: np.ndarray  # (n, 3) m: the controller's reference (incl. the search overlay)
     wrench: np.ndarray  # (n, 6) N, Nm: the controller's commanded task-space wrench
-    contact: np.ndarray  # (n, 3) N: contact force of the world on the tool
+    contact: np.ndarray  # (n, 3) N: net contact force of the world on the robot side
     tau: np.ndarray  # (n, 7) Nm: the commanded joint torques
     q: np.ndarray  # (n, 7) rad
     dq: np.ndarray  # (n, 7) rad/s
@@ -47,8 +61,85 @@ class Trace:
         )
 
 
+@dataclass(frozen=True)
+class ContactPeaks:
+    """An episode's contact-force peaks (N, magnitudes of `Trace.contact`).
+
+    `max_N`: the largest of the episode. `touchdown_N`: the largest within TOUCHDOWN_WINDOW_S
+    after `first_contact_s` (s), the first control step over TOUCHDOWN_THRESHOLD_N; 0 and None
+    for an episode that never touched anything."""
+
+    max_N: float
+    touchdown_N: float
+    first_contact_s: float | None
+
+
+def contact_peaks(trace: Trace) -> ContactPeaks:
+    """The peaks of `trace` up to its first non-finite contact row (an unstable episode's
+    forces after that are not physical)."""
+    force = np.linalg.norm(trace.contact, axis=1)
+    bad = np.flatnonzero(~np.isfinite(force))
+    n = int(bad[0]) if bad.size else len(force)
+    force, t = force[:n], trace.t[:n]
+    if n == 0:
+        return ContactPeaks(0.0, 0.0, None)
+    touching = np.flatnonzero(force > TOUCHDOWN_THRESHOLD_N)
+    if touching.size == 0:
+        return ContactPeaks(float(force.max()), 0.0, None)
+    first = int(touching[0])
+    window = force[first:][t[first:] <= t[first] + TOUCHDOWN_WINDOW_S]
+    return ContactPeaks(float(force.max()), float(window.max()), float(t[first]))
+
+
 # Column layout of the recorder's block: one row per control step.
 _T, _TOOL, _REF, _WRENCH, _CONTACT, _TAU, _Q, _DQ, _OBJECTS = 0, 1, 4, 7, 13, 16, 23, 30, 37
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _contact_force(
+    geom: np.ndarray,
+    efc_address: np.ndarray,
+    dim: np.ndarray,
+    frame: np.ndarray,
+    friction: np.ndarray,
+    efc_force: np.ndarray,
+    pyramidal: bool,
+    robot_geoms: np.ndarray,
+    block: np.ndarray,
+    n: int,
+) -> None:
+    """Writes into row n of `block` (its contact columns) the net force (N, world) of the
+    contacts `geom` (ncon, 2) on the robot-side geoms, from each contact's constraint forces in
+    its frame (rows of `frame`: normal from geom1 to geom2, then the two tangents). Elliptic
+    cones: the first efc row is the normal force, the next two the frictional forces along the
+    tangents; pyramidal ones are decoded as `mju_decodePyramid` does. The force acts on geom2
+    (the normal pushes geom2 away from geom1) and its opposite on geom1, as in
+    `mj_contactForce`."""
+    fx = fy = fz = 0.0
+    for c in range(geom.shape[0]):
+        g1, g2 = geom[c, 0], geom[c, 1]
+        r1 = g1 >= 0 and robot_geoms[g1] != 0
+        r2 = g2 >= 0 and robot_geoms[g2] != 0
+        adr = efc_address[c]
+        if r1 == r2 or adr < 0:  # internal, not the robot's, or excluded from the solver
+            continue
+        d = dim[c]
+        if d == 1:
+            fn, f1, f2 = efc_force[adr], 0.0, 0.0
+        elif pyramidal:
+            fn = 0.0
+            for i in range(2 * (d - 1)):
+                fn += efc_force[adr + i]
+            f1 = (efc_force[adr] - efc_force[adr + 1]) * friction[c, 0]
+            f2 = (efc_force[adr + 2] - efc_force[adr + 3]) * friction[c, 1]
+        else:
+            fn, f1, f2 = efc_force[adr], efc_force[adr + 1], efc_force[adr + 2]
+        sign = 1.0 if r2 else -1.0
+        fx += sign * (fn * frame[c, 0] + f1 * frame[c, 3] + f2 * frame[c, 6])
+        fy += sign * (fn * frame[c, 1] + f1 * frame[c, 4] + f2 * frame[c, 7])
+        fz += sign * (fn * frame[c, 2] + f1 * frame[c, 5] + f2 * frame[c, 8])
+    row = block[n]
+    row[_CONTACT], row[_CONTACT + 1], row[_CONTACT + 2] = fx, fy, fz
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
@@ -60,8 +151,6 @@ def _record(
     offset: np.ndarray,
     wrench: np.ndarray,
     tau: np.ndarray,
-    sensordata: np.ndarray,
-    contact_adr: int,
     qpos: np.ndarray,
     qvel: np.ndarray,
     xpos: np.ndarray,
@@ -74,8 +163,6 @@ def _record(
     for i in range(3):
         row[_TOOL + i] = tool[i]
         row[_REF + i] = reference[i] + offset[i]
-        # the sensor reports the tool's force on the world
-        row[_CONTACT + i] = -sensordata[contact_adr + i] if contact_adr >= 0 else 0.0
     for i in range(6):
         row[_WRENCH + i] = wrench[i]
     for i in range(7):
@@ -95,7 +182,8 @@ class TraceRecorder:
     """Preallocates a `Trace` of `steps` rows for a scene and records rows into it.
 
     `free_bodies`: object name -> MuJoCo body id of the simulated free objects;
-    `contact_sensor`: the tool's contact-force sensor address in `sensordata` (-1: none).
+    `robot_geoms`: 1 for each robot-side geom id (`Scene.robot_geoms`), else 0: read at every
+    step, so a grasp that changes it in place counts from the next step on.
     The trace's arrays are column views of one block (a row per step).
     """
 
@@ -104,7 +192,7 @@ class TraceRecorder:
         data: mujoco.MjData,
         steps: int,
         free_bodies: dict[str, int],
-        contact_sensor: int,
+        robot_geoms: np.ndarray,
     ) -> None:
         k = len(free_bodies)
         block = self._block = np.zeros((steps, _OBJECTS + 7 * k))
@@ -127,10 +215,15 @@ class TraceRecorder:
                 for i, name in enumerate(free_bodies)
             },
         )
+        if robot_geoms.dtype != np.uint8 or robot_geoms.shape != (data.model.ngeom,):
+            raise ValueError("robot_geoms must be a uint8 array with one entry per geom")
         self._bodies = np.array(list(free_bodies.values()), dtype=np.int64)
-        self._contact = contact_sensor
-        # views of MjData's buffers, valid as long as `data`
-        self._sensordata, self._qpos, self._qvel = data.sensordata, data.qpos, data.qvel
+        self._robot_geoms = robot_geoms
+        self._data = data
+        self._pyramidal = data.model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+        # views of MjData's fixed buffers, valid as long as `data`; the contact and constraint
+        # arrays move with every step's contact count, so they are fetched per step
+        self._qpos, self._qvel = data.qpos, data.qvel
         self._xpos, self._xquat = data.xpos, data.xquat
 
     def record(
@@ -153,8 +246,6 @@ class TraceRecorder:
             offset,
             wrench,
             tau,
-            self._sensordata,
-            self._contact,
             self._qpos,
             self._qvel,
             self._xpos,
@@ -162,3 +253,37 @@ class TraceRecorder:
             self._bodies,
             self._block,
         )
+        _write_contact(self._data, self._pyramidal, self._robot_geoms, self._block, n)
+
+
+_NO_FRICTION = np.zeros((0, 5))
+
+
+def _write_contact(
+    data: mujoco.MjData, pyramidal: bool, robot_geoms: np.ndarray, block: np.ndarray, n: int
+) -> None:
+    # free motion (no contact at all) skips fetching the contact arrays (~1 us of views)
+    if data.ncon:
+        contact = data.contact
+        _contact_force(
+            contact.geom,
+            contact.efc_address,
+            contact.dim,
+            contact.frame,
+            contact.friction if pyramidal else _NO_FRICTION,
+            data.efc_force,
+            pyramidal,
+            robot_geoms,
+            block,
+            n,
+        )
+
+
+def robot_contact_force(data: mujoco.MjData, robot_geoms: np.ndarray) -> np.ndarray:
+    """The net contact force (N, world frame) the rest of the world exerts on the robot-side
+    geoms (`robot_geoms[g] == 1`) in MuJoCo's current contacts: what the trace's `contact`
+    column records."""
+    block = np.zeros((1, _CONTACT + 3))
+    pyramidal = data.model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+    _write_contact(data, pyramidal, robot_geoms, block, 0)
+    return block[0, _CONTACT:]

@@ -225,7 +225,7 @@ def _build(
     samples: dict[str, float] = {}
     chosen: dict[str, str] = {}
     if rng is None:  # the nominal world
-        return _resolved(WorldInstance(index, seed, objects, chosen, samples))
+        return _resolved(WorldInstance(index, seed, objects, chosen, samples), task)
     for p in task.randomization.perturbations:
         samples[p.target] = _apply(objects[p.object].props, p, _draw(p, rng))
     for s in task.randomization.starts:
@@ -237,13 +237,58 @@ def _build(
             pick = start
         chosen[s.target] = pick
         objects[s.object].props[s.property] = pick
-    return _resolved(WorldInstance(index, seed, objects, chosen, samples))
+    return _resolved(WorldInstance(index, seed, objects, chosen, samples), task)
 
 
-def _resolved(world: WorldInstance) -> WorldInstance:
+def _resolved(world: WorldInstance, task: TaskModel | None = None) -> WorldInstance:
+    """`world` with every pose resolved: `relative_to` offsets, then (given the task) the
+    location facts."""
     for name in world.objects:
         _resolve_pose(world, name)
+    if task is not None:
+        _locate(task, world)
     return world
+
+
+def _locate(task: TaskModel, world: WorldInstance) -> None:
+    """Puts an object without a pose of its own where its location fact says it is: an initial
+    fact `p(obj, place)` of a fluent predicate (one the skills change, as they move things)
+    whose second argument has a position (`object_at(peg1, slot1)` puts `peg1` at `slot1`,
+    with the slot's orientation). Chains (a peg on a block in a slot) resolve in turn.
+
+    Raises:
+        WorldError: facts put the object at two places with different positions.
+    """
+    fluent = {p.name for p in task.predicates if p.fluent}
+    places: dict[str, list[str]] = {}
+    for fact in task.facts:
+        if fact.predicate in fluent and len(fact.args) == 2 and fact.args[1] in world.objects:
+            places.setdefault(fact.args[0], []).append(fact.args[1])
+    pending = {
+        name: where
+        for name, where in places.items()
+        if name in world.objects
+        and world.objects[name].position is None
+        and "relative_to" not in world.objects[name].props
+    }
+    while pending:
+        placed = False
+        for name, where in list(pending.items()):
+            located = [w for w in where if world.objects[w].position is not None]
+            if not located or any(w in pending for w in where):
+                continue
+            o, first = world.objects[name], world.objects[located[0]]
+            for other in located[1:]:
+                if not np.allclose(world.objects[other].position, first.position):  # type: ignore[arg-type]
+                    raise WorldError(
+                        f"the world facts put '{name}' at both '{located[0]}' and '{other}'"
+                    )
+            assert first.position is not None
+            o.position, o.rotation = first.position.copy(), first.rotation.copy()
+            del pending[name]
+            placed = True
+        if not placed:
+            break
 
 
 def _resolve_pose(world: WorldInstance, name: str) -> None:

@@ -21,6 +21,17 @@ class Push(MotionSkill):
     presses down), `position_tolerance` (m) and `angle_tolerance` (rad) of the object's final
     pose. Succeeds when the object ends within both tolerances of the goal."""
 
+    ARGUMENTS = ("arm", "obj", "from", "goal")
+    PARAMETERS = (
+        "start_offset_x",
+        "start_offset_y",
+        "goal_offset_x",
+        "goal_offset_y",
+        "pressing_force",
+        "position_tolerance",
+        "angle_tolerance",
+    )
+
     def initialise(self) -> None:
         super().initialise()
         backend = self.backend
@@ -39,7 +50,7 @@ class Push(MotionSkill):
             rot_stiffness=np.full(3, ROT_STIFFNESS),
             wrench=np.zeros(6),
         )
-        self.phase = "approach"
+        self.enter("approach")
         self.motion = LinearMotion(backend.command.effective_reference(), start, APPROACH_SPEED)
         backend.set_motion(self.motion)
         self.pushed_at: float | None = None
@@ -59,22 +70,22 @@ class Push(MotionSkill):
         backend = self.backend
         if backend is None:
             return self.no_backend()
-        if self.phase == "approach" and self.motion.done:
+        if self.phase.name == "approach" and self.motion.done:
             backend.set_compliance(
                 stiffness=np.array([STIFFNESS, STIFFNESS, 0.0]),
                 wrench=np.array([0.0, 0.0, self.number("pressing_force"), 0.0, 0.0, 0.0]),
             )
             self.motion = LinearMotion(backend.command.effective_reference(), self.end, PUSH_SPEED)
             backend.set_motion(self.motion)
-            self.phase = "push"
-        elif self.phase == "push" and self.motion.done:
+            self.enter("push")
+        elif self.phase.name == "push" and self.motion.done:
             if self.pushed_at is None:
                 self.pushed_at = float(backend.time)
             elif backend.time - self.pushed_at >= SETTLE:
                 self.at_goal = self._at_goal()
                 self.feedback_message = "at the goal" if self.at_goal else "missed the goal"
                 return Status.SUCCESS if self.at_goal else Status.FAILURE
-        self.feedback_message = self.phase
+        self.feedback_message = self.phase.name
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:

@@ -267,7 +267,7 @@ def _synthetic(task_file: str, n: int, success: bool):  # type: ignore[no-untype
     from skilang.runtime.scene import build_scene
 
     scene = build_scene(compiled.task, world)
-    recorder = TraceRecorder(mujoco.MjData(scene.model), n, scene.free_bodies, -1)
+    recorder = TraceRecorder(mujoco.MjData(scene.model), n, scene.free_bodies, scene.robot_geoms)
     result = EpisodeResult(
         success=success,
         status="success" if success else "timeout",
@@ -289,13 +289,12 @@ def test_reward_terms_follow_their_formulas() -> None:
     task, tr = compiled.task, result.trace
     view = EpisodeView(task, result)
     goal = world.obj("push_goal").position
-    size = world.vector("crate", "size")
     tr.tool[:] = goal + np.array([0.0, 0.0, 0.1])
     tr.reference[:] = tr.tool + np.array([0.03, 0.0, 0.04])  # 5 cm from the tool
     tr.wrench[:] = [3.0, -4.0, 5.0, 1.0, 1.0, 1.0]
     yaw = np.pi / 2
     tr.orientations["crate"][:] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
-    tr.objects["crate"][:] = goal + np.array([0.02, 0.0, size[2] / 2])  # pose 2 cm off
+    tr.objects["crate"][:] = goal + np.array([0.02, 0.0, 0.0])  # the body origin is its pose
     completion = compute(view, RewardTerm(name="task_completion", args={"value": 8.0}))
     assert completion.steps.sum() == 0.0 and completion.tail == 8.0
     to_goal = compute(view, RewardTerm(name="ee_distance_to_goal", args={"width": 0.4}))

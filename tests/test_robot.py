@@ -8,6 +8,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from skilang.runtime.episode import controller_model
 from skilang.runtime.mujoco_state import MujocoStateReader
 from skilang.runtime.robot import (
     HOME,
@@ -63,24 +64,33 @@ def test_pinocchio_dynamics_equal_mujoco() -> None:
         assert np.abs(state.rotation - data.site_xmat[site].reshape(3, 3)).max() <= TOL
 
 
-@pytest.mark.parametrize("task", ["peg_in_hole", "push"])
+@pytest.mark.parametrize("task", ["peg_in_hole", "push", "pick_and_insert", "peg_sorting"])
 def test_state_read_from_mujoco_equals_pinocchio(task: str) -> None:
-    """In a task's scene (tool tip offset, free objects after the arm's dofs) the state the loop
-    reads between mj_step1 and mj_step2 is pinocchio's state of the same (q, dq)."""
+    """In a task's scene (tool tip offset, a gripper's bodies, free objects after the arm's
+    and fingers' dofs) the state the loop reads between mj_step1 and mj_step2 is the state
+    pinocchio computes for the same (q, dq) with the model the episode gives the controller
+    (the gripper's mass and inertia lumped onto link 7; fingers at rest)."""
     compiled = compile_file(str(ROOT / "tasks" / f"{task}.sk"))
     assert compiled.task is not None
     world = sample_world(compiled.task, 0, 0)
     scene = build_scene(compiled.task, world)
     model, data = scene.model, scene.data
     reader = MujocoStateReader(model, data, scene.tool_site, jacobian_derivative=True)
-    robot = RobotModel(tool_offset=scene.tool_offset)
+    mujoco.mj_forward(model, data)
+    robot = controller_model(scene)
     assert scene.tool_offset > 0.0
     for q, dq in random_states(np.random.default_rng(1), 50):
         data.qpos[:NQ], data.qvel[:NQ] = q, dq
+        data.qvel[NQ:] = 0.0  # the fingers and the objects at rest
         mujoco.mj_step1(model, data)
         got, want = reader.read(), robot.state(q, dq)
         for name in ("q", "dq", "position", "rotation", "jac", "mass", "bias", "djac_dq"):
             assert np.abs(getattr(got, name) - getattr(want, name)).max() <= TOL, name
+    if scene.gripper is not None:  # leaving the gripper out of pinocchio's model is wrong
+        bare = RobotModel(tool_offset=scene.tool_offset).state(HOME, np.zeros(NQ))
+        data.qpos[:NQ], data.qvel[:] = HOME, 0.0
+        mujoco.mj_step1(model, data)
+        assert np.abs(reader.read().bias - bare.bias).max() > 1.0  # Nm of gravity
     data.qpos[:NQ] = HOME
     mujoco.mj_forward(model, data)
     assert reader.read().position == pytest.approx(robot.state(HOME, np.zeros(NQ)).position)

@@ -82,7 +82,7 @@ def _no_traceback(r: object) -> None:
 
 @pytest.mark.parametrize(
     ("task", "skills"),
-    [("blocksworld.sk", ["pick_up", "put_down", "stack", "unstack"]), ("peg_sorting.sk", ["pick"])],
+    [("blocksworld.sk", ["pick_up", "put_down", "stack", "unstack"])],
 )
 def test_skills_without_implementation_are_named(task: str, skills: list[str]) -> None:
     r = skilang("run", f"tasks/{task}", timeout=120)
@@ -93,6 +93,16 @@ def test_skills_without_implementation_are_named(task: str, skills: list[str]) -
     for skill in skills:
         assert re.search(rf"\b{skill}\b", line), line
     assert "skilang.skills" in line
+
+
+def test_a_skill_declared_otherwise_than_its_implementation_is_refused() -> None:
+    # the classic gripper domain declares its own pick(b, r, g); the installed pick takes
+    # (arm, obj, where, approach): found by name, it cannot run this declaration
+    r = skilang("run", "tasks/gripper.sk", timeout=120)
+    _no_traceback(r)
+    assert r.returncode == 1
+    (line,) = r.stderr.strip().splitlines()
+    assert "pick(b, r, g) is declared" in line and "(arm, obj, where, approach)" in line
 
 
 def test_the_arm_is_the_tasks_object_of_type_arm(tmp_path: Path) -> None:
@@ -370,7 +380,7 @@ def test_objects_named_like_the_scene_s_own_parts_work(tmp_path: Path) -> None:
     m = scene.model
     assert m.body(f"{OBJECT_PREFIX}table").id > 0 and m.body("table").id > 0
     assert m.site(f"{OBJECT_PREFIX}flange/marker").id != scene.flange_site
-    assert scene.hole_top["table"][2] == pytest.approx(0.30)
+    assert m.body_pos[scene.objects["table"].body][2] == pytest.approx(0.30)
     report = _run(path, episode_s=0.3)
     assert [w["status"] for w in report["worlds"]] == ["timeout"]
     push = _variant(tmp_path, PUSH, (r"\bcrate\b", "link1"), (r"\bhome\b", "tool_tip"), regex=True)
@@ -398,7 +408,7 @@ def _defined(module: object, kind: type | None = None) -> set[str]:
 
 
 def test_the_runtime_s_tools_and_robots_are_exactly_the_entry_points() -> None:
-    assert plugins.names(plugins.TOOLS_GROUP) == ("none", "peg", "pusher")
+    assert plugins.names(plugins.TOOLS_GROUP) == ("gripper", "none", "peg", "pusher")
     assert _defined(tools) == set(plugins.names(plugins.TOOLS_GROUP))
     for name in plugins.names(plugins.TOOLS_GROUP):
         assert plugins.tool(name) is getattr(tools, name)
@@ -433,7 +443,8 @@ def test_a_bare_flange_has_no_tool_geom(tmp_path: Path) -> None:
     task: TaskModel | None = _compiled(path).task
     assert task is not None
     scene = build_scene(task, nominal_world(task))
-    assert scene.tool == "none" and scene.tool_offset == 0.0 and scene.contact_sensor == -1
+    assert scene.tool == "none" and scene.tool_offset == 0.0
+    assert "tool" not in {scene.model.geom(g).name for g in range(scene.model.ngeom)}
 
 
 # ---- the offscreen rendering platform ------------------------------------------------------

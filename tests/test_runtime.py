@@ -112,7 +112,7 @@ def test_push_with_offsets_reaches_the_goal_and_without_misses_it() -> None:
     assert 2 * np.degrees(np.arccos(min(1.0, abs(quat[0])))) < 10.0  # turned less than 10 deg
     miss = run_episode(push.task, push.tree, world, make_controller, {}, 12.0)
     assert miss.status == "failure" and "missed the goal" in miss.message
-    assert miss.failed_step == "step2_run"
+    assert miss.failed_step == "step 2 push(arm, crate, push_start, push_goal)"
 
 
 def test_video_renders_offscreen(tmp_path: Path) -> None:

@@ -7,7 +7,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from skilang.runtime.scene import HOLE_SEGMENTS, build_scene
+from skilang.runtime.objects.base import MOUTH
+from skilang.runtime.objects.hole_box import HOLE_SEGMENTS
+from skilang.runtime.scene import build_scene
 from skilang.runtime.world import nominal_world, sample_world
 
 from skilang.frontend import check_file
@@ -67,7 +69,8 @@ def test_hole_is_a_ring_of_boxes_of_the_declared_radius(peg: TaskModel) -> None:
     assert len(frame) == 4
     d = scene.data
     mujoco.mj_forward(m, d)
-    top = scene.hole_top["box"]
+    box = scene.objects["box"]
+    top = d.xpos[box.body] + d.xmat[box.body].reshape(3, 3) @ box.geometry.anchor(MOUTH)
     assert top[2] == pytest.approx(0.30)
     assert scene.tool == "peg" and scene.tool_offset == pytest.approx(0.06)
 
@@ -77,11 +80,12 @@ def test_push_object_has_its_uneven_mass(push: TaskModel) -> None:
     m = scene.model
     body = scene.free_bodies["crate"]
     assert m.body_mass[body] == pytest.approx(0.5)
-    assert m.body_ipos[body] == pytest.approx([-0.03, 0.0, 0.0])
+    # the body's origin is the pose (the bottom-face centre); the 50 mm box's centre is 25 mm up
+    assert m.body_ipos[body] == pytest.approx([-0.03, 0.0, 0.025])
     assert scene.tool == "pusher"
     d = scene.data
     d.qpos[:7] = [0, 0.2652, 0, -1.5307, 0, 1.3456, 0]
     for _ in range(200):
         mujoco.mj_step(m, d)
     # the crate rests on the table
-    assert d.xpos[body][2] == pytest.approx(0.225, abs=1e-3)
+    assert d.xpos[body][2] == pytest.approx(0.20, abs=1e-3)

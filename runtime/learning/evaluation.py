@@ -10,6 +10,7 @@ objectives and its error text.
 
 from __future__ import annotations
 
+import math
 import time
 import traceback
 from dataclasses import dataclass
@@ -18,6 +19,7 @@ from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import Rates, run_episode
 from skilang.runtime.learning.objectives import episode_objectives, mean_objectives
 from skilang.runtime.learning.space import Params
+from skilang.runtime.trace import contact_peaks
 from skilang.runtime.world import StartSet, WorldError, sample_world
 
 from skilang.bt.spec import TreeSpec
@@ -62,6 +64,9 @@ UNUSABLE = ("invalid", "error")
 
 @dataclass
 class WorldOutcome:
+    """One world's episode. `max_contact_N` and `touchdown_N`: its contact-force peaks (N,
+    runtime/trace.py `contact_peaks`), NaN where no episode ran (an invalid or error world)."""
+
     index: int
     status: str  # success | failure | timeout | unstable | invalid | error
     success: bool
@@ -69,6 +74,8 @@ class WorldOutcome:
     sim_s: float
     message: str = ""
     wall_s: float = 0.0  # compute seconds of this world's episode (not recorded)
+    max_contact_N: float = math.nan
+    touchdown_N: float = math.nan
 
 
 @dataclass
@@ -115,7 +122,16 @@ def run_world(problem: Problem, request: Request, w: int) -> WorldOutcome:
             problem.horizon_s,
             rates.control_dt,
         )
-        outcome = WorldOutcome(index, result.status, result.success, values, result.duration_s)
+        peaks = contact_peaks(result.trace)
+        outcome = WorldOutcome(
+            index,
+            result.status,
+            result.success,
+            values,
+            result.duration_s,
+            max_contact_N=peaks.max_N,
+            touchdown_N=peaks.touchdown_N,
+        )
     except WorldError as exc:  # a randomised world the robot cannot start from
         outcome = WorldOutcome(index, "invalid", False, {}, 0.0, str(exc))
     except Exception as exc:  # a failing episode is recorded, not raised

@@ -10,7 +10,7 @@ Layout (`runs/<task>-<time>/` or `--out DIR`):
   `bt.xml`, `bt.txt`);
 - `evaluations.csv`: one row per completed evaluation, in id order, appended and fsynced the
   moment it is recorded (parameters in SI units, objective values, per-world statuses and
-  success);
+  success, per-world contact-force peaks: `max_contact_N` and `touchdown_N`, N);
 - `pareto.csv`, `summary.json`, `pareto.png`, `progress.png`: rewritten (atomically) as the run
   goes; all of them can be rebuilt from evaluations.csv (`--resume` of a finished run does);
 - `workers.log`: what the evaluations' native code printed, tracebacks of failed episodes.
@@ -65,6 +65,9 @@ LOCK = "run.lock"
 #: what a kill -9 or a power cut in mid-write leaves (tests/test_rundir.py).
 TORN_ROW_ENV = "SKILANG_TEST_TORN_ROW"
 _SETTINGS_MAX_BYTES = 1 << 20
+#: Per-world contact-force peaks (N, `world:value;...` like `statuses`; `nan`: no episode ran),
+#: after `statuses`. Run directories written before them lack these columns.
+FORCE_COLUMNS = ("max_contact_N", "touchdown_N")
 
 
 class RunDirectoryError(ValueError):
@@ -238,6 +241,7 @@ class RunDirectory:
             "successes",
             "worlds",
             "statuses",
+            *FORCE_COLUMNS,
             "sim_s",
             "wall_s",
             "optimizer_s",
@@ -297,6 +301,7 @@ class RunDirectory:
             ev.successes,
             len(ev.worlds),
             ";".join(f"{o.index}:{_one_line(o.status)}" for o in ev.worlds),
+            *(";".join(f"{o.index}:{getattr(o, c):.6g}" for o in ev.worlds) for c in FORCE_COLUMNS),
             f"{ev.sim_s:.3f}",
             f"{ev.wall_s:.3f}",
             f"{optimizer_s:.4f}",
@@ -381,6 +386,12 @@ class RunDirectory:
         if not lines:
             return [], *torn
         header = self._fields(lines[0], 1)
+        if header == [c for c in self.columns if c not in FORCE_COLUMNS]:
+            raise RunDirectoryError(
+                f"{path}:1: not this run's columns: written by an older skilang, before the "
+                f"contact-force columns ({', '.join(FORCE_COLUMNS)}); this version cannot "
+                "continue it: start a new run"
+            )
         if header != self.columns:
             raise RunDirectoryError(
                 f"{path}:1: not this run's columns (the task's parameters or objectives changed?)"
@@ -471,6 +482,14 @@ class RunDirectory:
             outcomes.append(WorldOutcome(i, status, status == "success", {}, 0.0))
         if len(outcomes) != worlds:
             raise bad("statuses", f"{len(outcomes)} worlds, but the row says {worlds}")
+        for column in FORCE_COLUMNS:
+            forces = self._forces(rec[column], [o.index for o in outcomes])
+            if forces is None:
+                raise bad(
+                    column, "not world:force;... pairs (N >= 0 or nan) of the statuses' worlds"
+                )
+            for o, force in zip(outcomes, forces, strict=True):
+                setattr(o, column, force)
         if sum(o.success for o in outcomes) != successes or success_rate > 1.0:
             raise bad("successes", "does not match the statuses")
         ev = Evaluation(
@@ -483,6 +502,25 @@ class RunDirectory:
             error=rec["error"],
         )
         return ev, number_of("optimizer_s", low=0.0)
+
+    @staticmethod
+    def _forces(text: str, indices: list[int]) -> list[float] | None:
+        """The values of `world:force;...` for exactly the worlds `indices`, in order (each a
+        number >= 0 or nan), or None."""
+        items = [s for s in text.split(";") if s]
+        if len(items) != len(indices):
+            return None
+        out: list[float] = []
+        for item, expected in zip(items, indices, strict=True):
+            index, _, value = item.partition(":")
+            try:
+                i, x = int(index), float(value)
+            except ValueError:
+                return None
+            if i != expected or not (math.isnan(x) or 0.0 <= x < math.inf):
+                return None
+            out.append(x)
+        return out
 
 
 def _one_line(value: Any) -> Any:

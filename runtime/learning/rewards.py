@@ -17,8 +17,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from skilang.runtime import objects
 from skilang.runtime.episode import EpisodeResult
-from skilang.runtime.world import WorldInstance
+from skilang.runtime.world import WorldError, WorldInstance
 
 from skilang.model import RewardTerm, TaskModel
 
@@ -134,20 +135,12 @@ def ee_distance_to_goal(view: EpisodeView, args: dict[str, float | str]) -> Term
 
 
 def _box_region(view: EpisodeView, name: str) -> tuple[np.ndarray, np.ndarray]:
-    """Axis-aligned corners (m) of the region a tool should reach in object `name`: the hole's
-    axis, top to bottom, for a box with a hole; else the object's own box."""
-    o = view.world.obj(name)
-    pos = _position(view, name)
-    task = view.task
-    if task.is_subtype(o.type, "HoleBox"):
-        size = view.world.vector(name, "size", np.array([0.1, 0.1, 0.1]))
-        depth = view.world.scalar(name, "hole_depth", float(size[2]))
-        return pos - np.array([0.0, 0.0, depth]), pos.copy()
-    size = view.world.vector(name, "size", np.zeros(3))
-    base = pos.copy()
-    if task.is_subtype(o.type, "PushObject"):  # pose = bottom-face centre
-        base = base + np.array([0.0, 0.0, size[2] / 2])
-    return base - size / 2, base + size / 2
+    """Axis-aligned corners (m) of the region a tool should reach in object `name`, as its
+    builder states it (runtime/objects: a hole's axis, a box's volume; a point without one)."""
+    try:
+        return objects.region(view.task, view.world, name)
+    except WorldError as exc:
+        raise RewardError(str(exc)) from exc
 
 
 @term("ee_distance_to_box")
@@ -214,16 +207,6 @@ def object_pose_divergence(view: EpisodeView, args: dict[str, float | str]) -> T
         target = g.rotation if "orientation" in g.props else view.world.obj(name).rotation
         d = quaternion_angle(trace.orientations[name], _matrix_quaternion(target))
     else:
-        position = trace.objects[name]
-        if view.task.is_subtype(view.world.obj(name).type, "PushObject"):
-            # the body origin is the geometric centre; the pose is the bottom-face centre
-            half = view.world.vector(name, "size", np.zeros(3))[2] / 2
-            position = position - _up(trace.orientations[name]) * half
+        position = trace.objects[name]  # a free body's origin is its pose
         d = np.sqrt(((position - _position(view, goal)) ** 2).sum(axis=1))
     return _frozen(_kernel(d, width, min_dist))
-
-
-def _up(quats: np.ndarray) -> np.ndarray:
-    """The body z axis in world coordinates (n, 3) for quaternions (w, x, y, z) (n, 4)."""
-    w, x, y, z = quats.T
-    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=1)

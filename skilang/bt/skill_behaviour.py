@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import abc
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import py_trees
 
@@ -52,8 +52,14 @@ class SkillBehaviour(py_trees.behaviour.Behaviour):
     """A skill implementation: one planned step, executed on a backend read from the blackboard.
 
     Subclasses implement `update` and usually `initialise`, `terminate` and `observe`; see the
-    module docstring for the contract.
+    module docstring for the contract. An implementation written for one declaration states it:
+    `ARGUMENTS`, the skill's parameters in order, and `PARAMETERS`, the `param`/`learn` values
+    it reads; `skilang run` refuses a task whose skill of that name is declared otherwise
+    (a task may declare its own `pick(b: Ball, ...)`; skills are found by name).
     """
+
+    ARGUMENTS: ClassVar[tuple[str, ...] | None] = None
+    PARAMETERS: ClassVar[tuple[str, ...]] = ()
 
     def __init__(
         self,
@@ -149,3 +155,19 @@ def _resolve(
     }
     values.update(parameters)
     return values
+
+
+def declaration_mismatch(implementation: type, skill: SkillDef) -> str | None:
+    """Why `implementation` cannot run `skill` as the task declares it (None: it can)."""
+    arguments = getattr(implementation, "ARGUMENTS", None)
+    declared = tuple(p.name for p in skill.params)
+    if arguments is not None and tuple(arguments) != declared:
+        return (
+            f"{skill.name}({', '.join(declared)}) is declared, but the installed implementation "
+            f"takes ({', '.join(arguments)})"
+        )
+    have = {p.name for p in skill.parameters}
+    missing = [p for p in getattr(implementation, "PARAMETERS", ()) if p not in have]
+    if missing:
+        return f"{skill.name} declares no {', '.join(missing)}, which its implementation reads"
+    return None

@@ -1,0 +1,116 @@
+"""The gripper skills in real episodes: pick, place, insertion from a grasp (real planner,
+MuJoCo, controller)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from helpers import ROOT, SEARCH
+from skilang.runtime.control_adapter import make_controller
+from skilang.runtime.episode import run_episode
+from skilang.runtime.world import sample_world
+
+from skilang.compiler import CompileResult, compile_file
+
+pytestmark = pytest.mark.slow
+
+
+def _compiled(path: Path) -> CompileResult:
+    compiled = compile_file(str(path))
+    assert compiled.ok and compiled.task and compiled.tree, compiled.diagnostics
+    return compiled
+
+
+@pytest.fixture(scope="module")
+def pick_and_insert() -> CompileResult:
+    return _compiled(ROOT / "tasks" / "pick_and_insert.sk")
+
+
+def test_a_grasped_peg_does_not_slip_under_the_largest_force(
+    pick_and_insert: CompileResult,
+) -> None:
+    """Pressed down with -10 N (the learnable range's end) while the spiral searches, the peg
+    moves less than 1 mm in the fingers: its position in link 7's frame, from the touchdown
+    on the box to the release."""
+    task, tree = pick_and_insert.task, pick_and_insert.tree
+    assert task and tree
+    world = sample_world(task, 1, 4)  # a box displaced far enough for a search on its top
+    mouth = world.obj("box").position
+    assert mouth is not None
+    rel: list[np.ndarray] = []
+
+    def on_step(model: mujoco.MjModel, data: mujoco.MjData, n: int) -> None:
+        peg, hand = model.body("obj:peg").id, model.body("link7").id
+        fingers = data.qpos[7:9]
+        tip = data.xpos[peg]
+        at_box = tip[2] < mouth[2] + 0.002 and np.hypot(*(tip[:2] - mouth[:2])) < 0.03
+        if at_box and fingers.min() > 0.003 and fingers.max() < 0.007:
+            r = data.xmat[hand].reshape(3, 3)
+            rel.append(r.T @ (data.xpos[peg] - data.xpos[hand]))
+
+    params = {**SEARCH, "peg_insertion.force": -10.0}
+    result = run_episode(task, tree, world, make_controller, params, 30.0, on_step=on_step)
+    assert result.status in ("success", "timeout"), result.message  # pressed hard, it may stick
+    moved = np.linalg.norm(np.array(rel) - rel[0], axis=1)
+    print(f"{len(rel)} steps in the hole's reach, peg moved at most {moved.max() * 1000:.3f} mm")
+    assert len(rel) > 100 and moved.max() < 0.001
+
+
+PICK_PLACE = """use stdlib.manipulation
+world {
+    iiwa: Robot { model "iiwa14" }
+    arm: Arm { robot iiwa, start home, tool "gripper" }
+    home: Pose { joints (0, 0.2652, 0, -1.5307, 0, 1.3456, 0) rad }
+    tray: Tray { pose (0.45, -0.2, 0.2) m, size (300, 80, 20) mm }
+    a: Pose { relative_to tray, offset (-0.08, 0, 0) m }
+    b: Pose { relative_to tray, offset (0.08, 0, 0) m }
+    above_a: Pose { relative_to a, offset (0, 0, 0.15) m }
+    above_b: Pose { relative_to b, offset (0, 0, 0.15) m }
+    peg: Peg { radius 5 mm, length 60 mm }
+    at(arm, home)
+    hand_empty(arm)
+    object_at(peg, a)
+    approach_of(above_a, peg)
+    approach_of(above_b, b)
+}
+goal object_at(peg, b), hand_empty(arm)
+"""
+
+
+def test_pick_and_place_move_a_peg_between_slots(tmp_path: Path) -> None:
+    path = tmp_path / "move.sk"
+    path.write_text(PICK_PLACE)
+    compiled = _compiled(path)
+    task, tree = compiled.task, compiled.tree
+    assert task and tree
+    assert [n.skill for n in tree.run_nodes()] == ["go_to_linear", "pick", "go_to_linear", "place"]
+    result = run_episode(task, tree, sample_world(task, 0, 0), make_controller, {}, 30.0)
+    assert result.success, result.message
+    final = result.trace.objects["peg"][-1]
+    assert final == pytest.approx([0.53, -0.2, 0.2], abs=0.003)
+
+
+def test_a_pick_that_closes_on_nothing_fails_naming_the_step(tmp_path: Path) -> None:
+    # the world model puts the peg in slot a; the simulated peg stands 10 cm away
+    path = tmp_path / "moved.sk"
+    path.write_text(PICK_PLACE + "randomize {\n    tray.pose.y += uniform(0.1, 0.11) m\n}\n")
+    compiled = _compiled(path)
+    task, tree = compiled.task, compiled.tree
+    assert task and tree
+    result = run_episode(task, tree, sample_world(task, 0, 0), make_controller, {}, 30.0)
+    assert result.status == "failure"
+    assert result.failed_step is not None and "pick" in result.failed_step
+    assert "closed on nothing" in result.message
+
+
+def test_pick_without_a_gripper_fails_with_the_reason(tmp_path: Path) -> None:
+    path = tmp_path / "nogripper.sk"
+    path.write_text(PICK_PLACE.replace('tool "gripper"', 'tool "pusher"'))
+    compiled = _compiled(path)
+    task, tree = compiled.task, compiled.tree
+    assert task and tree
+    result = run_episode(task, tree, sample_world(task, 0, 0), make_controller, {}, 30.0)
+    assert result.status == "failure" and "cannot grasp" in result.message
