@@ -164,10 +164,12 @@ class SimulationBackend:
             self.held.discard(name)
 
     # ---- what skills command -------------------------------------------------------------
-    def hold(self) -> None:
-        """Stay where the reference is now."""
+    def hold(self, here: bool = False) -> None:
+        """Stay where the reference is now, or, `here`, where the tool point is (after force
+        control, whose reference along the pressed axis is not where the tool is)."""
         self.command.motion = None
-        self.command.reference = self.command.effective_reference()
+        position = self.tool_position() if here else self.command.effective_reference()
+        self.command.reference = position
         self.command.offset = np.zeros(3)
         self.command.overlay = None
 

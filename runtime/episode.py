@@ -4,8 +4,10 @@ Rates (REFERENCE section 1, SkiREIL): physics every 1 ms, control every 2 ms, th
 0.1 s. An episode ends when the tree finishes (SUCCESS or FAILURE) or its time is up. Each
 control step records what the reward terms need into preallocated arrays: the tool tip and
 the controller's reference (m, world), the commanded wrench (N, Nm, world), the contact force
-on the tool (N, world) and the positions of the simulated objects (m, world). A simulation that
-becomes unstable (NaN state, MuJoCo warnings) ends the episode as a recorded failure.
+of the world on the robot side (N, world: the robot, its tool and what it holds) and the poses
+of the simulated objects (m, world). A simulation that becomes unstable (NaN state, MuJoCo
+warnings) ends the episode as a recorded failure. A failed episode names the plan step that
+failed, a timed-out one the step that was still running.
 """
 
 from __future__ import annotations
@@ -64,6 +66,8 @@ class EpisodeResult:
     duration_s: float  # simulated time until the tree finished (or the horizon)
     horizon_s: float
     wall_s: float
+    #: the plan step that failed (`step 4 peg_insertion(arm, peg, box, above_box)`), or the one
+    #: still running when the time ran out; None for a success
     failed_step: str | None
     message: str
     trace: Trace
@@ -168,6 +172,10 @@ def run_episode(
             break
     else:
         n = n_control
+        running = _running_step(bt)
+        if running is not None:  # the step the time ran out in
+            failed = _step_name(running)
+            message += f"; {failed} was running ({running.feedback_message})"
     return EpisodeResult(
         success=status == "success",
         status=status,
@@ -206,6 +214,14 @@ def _step_name(leaf: py_trees.behaviour.Behaviour) -> str:
     if step is None:
         return str(leaf.name)
     return f"step {step.index} {step.text()}"
+
+
+def _running_step(bt: py_trees.trees.BehaviourTree) -> py_trees.behaviour.Behaviour | None:
+    """The plan step's behaviour still RUNNING when the episode's time ran out."""
+    for node in bt.root.iterate():
+        if node.status == Status.RUNNING and getattr(node, "step", None) is not None:
+            return node
+    return None
 
 
 def _failed_leaf(bt: py_trees.trees.BehaviourTree) -> py_trees.behaviour.Behaviour | None:

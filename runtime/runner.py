@@ -126,6 +126,7 @@ def summarize(result: EpisodeResult) -> dict[str, Any]:
         "max_contact_N": round(peaks.max_N, 2),
         "touchdown_N": round(peaks.touchdown_N, 2),
         "first_contact_s": None if first is None else round(first, 3),
+        "touchdowns": peaks.touchdowns,
         "max_wrench_N": round(wrench, 2),
         "objects_final_m": final,
     }
@@ -199,7 +200,10 @@ def _row(
         "failed_step": result.failed_step,
         "message": result.message,
         "metrics": info,
-        "summary": f"{result.message}; max contact {info['max_contact_N']} N",
+        "summary": (
+            f"{result.message}; touchdown {info['touchdown_N']} N, "
+            f"max contact {info['max_contact_N']} N"
+        ),
     }
 
 

@@ -22,12 +22,14 @@ import numpy as np
 from numba import njit
 from skilang.runtime.robot import NQ
 
-#: Contact force (N) above which the robot side touches something: the first control step over
-#: it starts the touchdown (a held object's weight stays below it for objects under ~100 g).
+#: Contact force (N) above which the robot side touches something (a held object's weight
+#: stays below it for objects under ~100 g).
 TOUCHDOWN_THRESHOLD_N = 1.0
-#: Seconds after the first touching step within which the touchdown peak is taken: the impact
-#: and the controller's first rebound, before a skill's steady pressing.
+#: Seconds after a touchdown within which its peak is taken: the impact and the controller's
+#: first rebound, before a skill's steady pressing.
 TOUCHDOWN_WINDOW_S = 0.3
+#: Seconds without contact before a touching step that make it a new touchdown.
+TOUCHDOWN_FREE_S = 0.2
 
 
 @dataclass
@@ -65,13 +67,17 @@ class Trace:
 class ContactPeaks:
     """An episode's contact-force peaks (N, magnitudes of `Trace.contact`).
 
-    `max_N`: the largest of the episode. `touchdown_N`: the largest within TOUCHDOWN_WINDOW_S
-    after `first_contact_s` (s), the first control step over TOUCHDOWN_THRESHOLD_N; 0 and None
+    `max_N`: the largest of the episode. A *touchdown* is a control step over
+    TOUCHDOWN_THRESHOLD_N after at least TOUCHDOWN_FREE_S without contact (the tool, or what
+    the robot holds, meeting something: a peg on a box, fingers on a peg, a pusher on a crate);
+    `touchdown_N` is the largest force within TOUCHDOWN_WINDOW_S after any touchdown,
+    `touchdowns` how many there were, `first_contact_s` (s) when the first was: 0, 0 and None
     for an episode that never touched anything."""
 
     max_N: float
     touchdown_N: float
     first_contact_s: float | None
+    touchdowns: int = 0
 
 
 def contact_peaks(trace: Trace) -> ContactPeaks:
@@ -83,12 +89,17 @@ def contact_peaks(trace: Trace) -> ContactPeaks:
     force, t = force[:n], trace.t[:n]
     if n == 0:
         return ContactPeaks(0.0, 0.0, None)
-    touching = np.flatnonzero(force > TOUCHDOWN_THRESHOLD_N)
-    if touching.size == 0:
+    touching = force > TOUCHDOWN_THRESHOLD_N
+    if not touching.any():
         return ContactPeaks(float(force.max()), 0.0, None)
-    first = int(touching[0])
-    window = force[first:][t[first:] <= t[first] + TOUCHDOWN_WINDOW_S]
-    return ContactPeaks(float(force.max()), float(window.max()), float(t[first]))
+    dt = float(t[1] - t[0]) if n > 1 else 1.0
+    free = max(1, round(TOUCHDOWN_FREE_S / dt))
+    steps = np.arange(n)
+    before = np.concatenate([[0], np.cumsum(touching)])  # touching steps before each step
+    recent = before[steps] - before[np.maximum(steps - free, 0)]
+    onsets = np.flatnonzero(touching & (recent == 0))
+    peak = max(float(force[(t >= t[i]) & (t <= t[i] + TOUCHDOWN_WINDOW_S)].max()) for i in onsets)
+    return ContactPeaks(float(force.max()), peak, float(t[onsets[0]]), int(onsets.size))
 
 
 # Column layout of the recorder's block: one row per control step.

@@ -22,9 +22,9 @@ LATERAL_STIFFNESS = 500.0  # N/m in x and y; z is force-controlled (stiffness 0)
 ROT_STIFFNESS = 50.0  # Nm/rad
 DESCENT_SPEED = 0.05  # m/s of the reference towards the hole's bottom
 APPROACH_SPEED = 0.05  # m/s
-APPROACH_CLEARANCE = 0.01  # m above the believed mouth
-TOUCH_SPEED = 0.01  # m/s
-TOUCH_DEPTH = 0.0115  # m: from the clearance to 1.5 mm below the believed mouth
+APPROACH_CLEARANCE = 0.005  # m above the believed mouth
+TOUCH_SPEED = 0.005  # m/s
+TOUCH_DEPTH = 0.0065  # m: from the clearance to 1.5 mm below the believed mouth
 RELEASE_S = 0.4  # s for the fingers to open
 RETREAT_SPEED = 0.1  # m/s
 
@@ -114,8 +114,7 @@ class PegInsertion(MotionSkill):
             if backend.gripper is None:  # a flange-mounted peg stays on the flange
                 self.feedback_message = "inserted"
                 return Status.SUCCESS
-            backend.set_motion(None)
-            backend.hold()
+            backend.hold(here=True)
             backend.set_compliance(stiffness=np.full(3, LATERAL_STIFFNESS), wrench=np.zeros(6))
             backend.gripper.open()
             backend.grasped(self.peg, False)

@@ -19,6 +19,7 @@ from skilang.runtime.learning.records import FORCE_COLUMNS, RunDirectory, RunDir
 from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.runner import summarize
 from skilang.runtime.trace import (
+    TOUCHDOWN_FREE_S,
     TOUCHDOWN_THRESHOLD_N,
     TOUCHDOWN_WINDOW_S,
     Trace,
@@ -201,6 +202,21 @@ def test_touchdown_is_the_peak_within_the_window_after_first_contact() -> None:
     assert peaks.max_N == pytest.approx(90.0)
     force[501 + round(TOUCHDOWN_WINDOW_S / dt) - 1] = 60.0  # late in the window: it counts
     assert contact_peaks(_trace(force, dt)).touchdown_N == pytest.approx(60.0)
+
+
+def test_every_touchdown_counts_the_largest_is_reported() -> None:
+    dt = 0.002
+    free = round(TOUCHDOWN_FREE_S / dt)
+    force = np.zeros(3000)
+    force[100:200] = 5.0  # a gentle first touch (fingers on a peg)
+    force[150] = 12.0
+    force[200 + free - 10 : 200 + free + 50] = 3.0  # back too soon: the same contact goes on
+    force[1000:1200] = 8.0  # after a free flight: a second touchdown (the peg on a box) ...
+    force[1010] = 45.0  # ... that hits harder
+    peaks = contact_peaks(_trace(force, dt))
+    assert peaks.touchdowns == 2
+    assert peaks.first_contact_s == pytest.approx(100 * dt)
+    assert peaks.touchdown_N == pytest.approx(45.0)
 
 
 def test_touchdown_without_contact_and_after_instability() -> None:

@@ -3,12 +3,13 @@ MuJoCo, controller)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
-from helpers import ROOT, SEARCH
+from helpers import ROOT, SEARCH, skilang
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import run_episode
 from skilang.runtime.world import sample_world
@@ -114,3 +115,36 @@ def test_pick_without_a_gripper_fails_with_the_reason(tmp_path: Path) -> None:
     assert task and tree
     result = run_episode(task, tree, sample_world(task, 0, 0), make_controller, {}, 30.0)
     assert result.status == "failure" and "cannot grasp" in result.message
+
+
+def test_peg_sorting_inserts_all_three_pegs_or_names_the_step() -> None:
+    compiled = _compiled(ROOT / "tasks" / "peg_sorting.sk")
+    task, tree = compiled.task, compiled.tree
+    assert task and tree and len(tree.run_nodes()) == 12
+    world = sample_world(task, 1, 0)
+    horizon = task.learn_settings.episode_s
+    result = run_episode(task, tree, world, make_controller, SEARCH, horizon)
+    assert result.success, result.message
+    for i in (1, 2, 3):
+        box = world.obj(f"box{i}").position
+        assert box is not None
+        tip = result.trace.objects[f"peg{i}"][-1]
+        assert np.hypot(*(tip[:2] - box[:2])) < 0.0075 and tip[2] < box[2] - 0.02
+    stuck = run_episode(task, tree, world, make_controller, {}, horizon)  # no search
+    assert stuck.status == "timeout"
+    assert stuck.failed_step is not None and stuck.failed_step.startswith("step 4 peg_insertion")
+    assert "was running (searching)" in stuck.message
+
+
+def test_evaluate_starts_a_task_without_start_choices_from_its_arm_s_start(
+    tmp_path: Path,
+) -> None:
+    r = skilang(
+        "evaluate", "tasks/pick_and_insert.sk", "--baseline", "planner", "--episodes", "1",
+        "--episode", "1", "--out", str(tmp_path), "--json", "--workers", "1",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert report["start_names"] == ["home"]
+    r = skilang("evaluate", "tasks/pick_and_insert.sk", "--baseline", "planner", "--starts", "all")
+    assert r.returncode == 1 and "draws no start configurations" in r.stderr

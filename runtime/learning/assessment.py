@@ -27,7 +27,7 @@ from skilang.runtime.learning.executor import make_executor
 from skilang.runtime.learning.objectives import mean_objectives
 from skilang.runtime.learning.space import Params, SearchSpace
 from skilang.runtime.runner import check_runnable
-from skilang.runtime.world import StartSet
+from skilang.runtime.world import StartSet, nominal_world, task_arm
 
 from skilang.compiler import CompileResult
 from skilang.diagnostics import printable
@@ -41,8 +41,12 @@ class ParameterSet:
 
 
 def start_names(compiled: CompileResult, starts: StartSet) -> list[str]:
-    """The start configurations of `starts` (known / unknown / all), in declaration order."""
+    """The start configurations of `starts` (known / unknown / all), in declaration order; for
+    a task that draws none, its arm's one start is the known one."""
     assert compiled.task is not None
+    if not compiled.task.randomization.starts and starts == "known":
+        world = nominal_world(compiled.task)
+        return [world.ref(task_arm(compiled.task), "start") or "start"]
     names: list[str] = []
     for s in compiled.task.randomization.starts:
         pool = {"known": s.known, "unknown": s.unknown, "all": s.known + s.unknown}[starts]

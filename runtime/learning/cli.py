@@ -207,7 +207,13 @@ def register_evaluate(sub: argparse._SubParsersAction) -> None:
     )
     what.add_argument("--baseline", choices=("planner", "random"), help="a baseline")
     p.add_argument("--sets", type=values.count, default=10, help="random baseline: how many sets")
-    p.add_argument("--starts", choices=("known", "unknown", "all"), default="all")
+    p.add_argument(
+        "--starts",
+        choices=("known", "unknown", "all"),
+        default=None,
+        help="start configurations (default: all the task draws from; a task without any "
+        "starts from its arm's one start)",
+    )
     p.add_argument(
         "--episodes", type=values.worlds, default=3, metavar="N", help="worlds per start"
     )
@@ -235,7 +241,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from skilang.diagnostics import render_text
 
     compiled = compile_file(args.file)
-    if not compiled.ok or compiled.scenario is None:
+    if not compiled.ok or compiled.scenario is None or compiled.task is None:
         for d in compiled.diagnostics:
             print(render_text(d, compiled.sources), file=sys.stderr)
         return 1
@@ -262,7 +268,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         report = assess(
             compiled,
             sets,
-            starts=args.starts,
+            starts=args.starts or ("all" if compiled.task.randomization.starts else "known"),
             episodes=args.episodes,
             seed=args.seed,
             workers=args.workers,
