@@ -6,7 +6,8 @@ Conventions (SI, world frame = robot base frame, z up):
   the entry-point group `skilang.objects`) is a body at the object's pose (its `pose`, its
   `relative_to` offset, or where its location fact puts it): a fixture welded to the world, or a
   free body; the builder adds its geoms and states its anchors;
-- the table's top is at the lowest bottom of those objects (0.20 m without any);
+- the table's top is at the lowest bottom of those objects (0.20 m without any), unless the
+  world has a table of its own (a builder whose geometry `supports` the rest);
 - the arm's tool (`Arm { tool "NAME" }`, runtime/tools.py) hangs from the flange along its z
   axis, and the `tool_tip` site marks the tool point.
 Contact settings: runtime/contact.py.
@@ -19,7 +20,13 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 from skilang.runtime import contact, objects, plugins
-from skilang.runtime.objects.base import OBJECT_PREFIX, ObjectGeometry, object_name, task_object
+from skilang.runtime.objects.base import (
+    OBJECT_PREFIX,
+    SUPPORTS,
+    ObjectGeometry,
+    object_name,
+    task_object,
+)
 from skilang.runtime.robot import RobotDescription
 from skilang.runtime.tools import DEFAULT_TOOL, FLANGE_Z, GripperDrive, MountedTool
 from skilang.runtime.world import WorldError, WorldInstance, task_arm
@@ -137,19 +144,24 @@ def _build_objects(
 
 
 def _add_surroundings(
-    spec: mujoco.MjSpec, world: WorldInstance, built: dict[str, ObjectGeometry], table_z: float
+    spec: mujoco.MjSpec,
+    world: WorldInstance,
+    built: dict[str, ObjectGeometry],
+    table_z: float,
+    table: bool,
 ) -> None:
-    """The table (top at `table_z`, m), the floor, a light, and a marker at each placed
-    object without geometry (a location)."""
-    table = spec.worldbody.add_body()
-    table.name = "table"
-    top = table.add_geom()
-    top.name = "table_top"
-    top.type = mujoco.mjtGeom.mjGEOM_BOX
-    top.size = [0.35, 0.6, 0.02]
-    top.pos = [0.6, 0.0, table_z - 0.02]
-    top.rgba = [0.75, 0.7, 0.6, 1.0]
-    contact.apply(top)
+    """The default table (top at `table_z`, m; not where the world has its own), the floor, a
+    light, and a marker at each placed object without geometry (a location)."""
+    if table:
+        body = spec.worldbody.add_body()
+        body.name = "table"
+        top = body.add_geom()
+        top.name = "table_top"
+        top.type = mujoco.mjtGeom.mjGEOM_BOX
+        top.size = [0.35, 0.6, 0.02]
+        top.pos = [0.6, 0.0, table_z - 0.02]
+        top.rgba = [0.75, 0.7, 0.6, 1.0]
+        contact.apply(top)
     floor = spec.worldbody.add_geom()
     floor.name = "floor"
     floor.type = mujoco.mjtGeom.mjGEOM_PLANE
@@ -180,7 +192,8 @@ def build_scene(task: TaskModel, world: WorldInstance, arm: str | None = None) -
     spec.option.timestep = 0.001
     tool, mounted = _mount_tool(spec, task, world, arm, robot)
     built, bottoms = _build_objects(spec, task, world, mounted.carries)
-    _add_surroundings(spec, world, built, min(bottoms) if bottoms else DEFAULT_TABLE_Z)
+    table = not any(g.extra.get(SUPPORTS) for g in built.values())
+    _add_surroundings(spec, world, built, min(bottoms) if bottoms else DEFAULT_TABLE_Z, table)
     model = spec.compile()
     data = mujoco.MjData(model)
     mount = model.body(robot.mount_body).id

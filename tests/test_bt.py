@@ -87,10 +87,11 @@ def peg_sorting_steps() -> list[tuple[str, dict[str, str]]]:
     current = "home"
     for i in (1, 2, 3):
         peg, slot, box, above = f"peg{i}", f"slot{i}", f"box{i}", f"above_box{i}"
+        over = f"above_slot{i}"
         steps += [
-            _go(current, slot),
-            ("pick", {"arm": "arm", "obj": peg, "where": slot}),
-            _go(slot, above),
+            _go(current, over),
+            ("pick", {"arm": "arm", "obj": peg, "where": slot, "approach": over}),
+            _go(over, above),
             ("peg_insertion", {"arm": "arm", "peg": peg, "box": box, "approach": above}),
         ]
         current = above
@@ -129,14 +130,14 @@ def test_spec_has_one_subtree_per_step_with_stable_names(peg_sorting: TaskModel)
     ]
     pre, run, post, effects = first.children
     assert isinstance(pre, CheckConditionsNode) and pre.role == "pre"
-    assert [c.text() for c in pre.conditions] == ["at(arm, home)", "not at(arm, slot1)"]
+    assert [c.text() for c in pre.conditions] == ["at(arm, home)", "not at(arm, above_slot1)"]
     assert isinstance(run, RunSkillNode)
-    assert run.args == {"arm": "arm", "from": "home", "to": "slot1"}
+    assert run.args == {"arm": "arm", "from": "home", "to": "above_slot1"}
     assert run.fixed == {"speed": 0.15, "stiffness": 500.0} and run.learnable == {}
     assert isinstance(post, CheckConditionsNode) and post.role == "post"
     assert post.observer == "step1_run"
     assert isinstance(effects, ApplyEffectsNode)
-    assert [a.text() for a in effects.add] == ["at(arm, slot1)"]
+    assert [a.text() for a in effects.add] == ["at(arm, above_slot1)"]
     assert [a.text() for a in effects.delete] == ["at(arm, home)"]
     names = [n.name for n in spec.nodes()]
     assert len(names) == len(set(names)) == 1 + 12 * 5
@@ -215,7 +216,7 @@ def test_a_violated_precondition_fails_the_tree_at_that_step(peg_sorting: TaskMo
     assert tree.root.status == Status.FAILURE
     pre = _node(tree, "step5_pre")
     assert pre.status == Status.FAILURE
-    assert "at(arm, slot2)" in pre.feedback_message
+    assert "at(arm, above_slot2)" in pre.feedback_message
     assert _node(tree, "step4_effects").status == Status.SUCCESS
     for n in range(5, 13):
         assert _node(tree, f"step{n}_run").status == Status.INVALID
@@ -250,12 +251,16 @@ class MissesSkill(TwoTickSkill):
         return False
 
 
-def test_implementation_mode_needs_a_registered_implementation(peg_sorting: TaskModel) -> None:
-    spec = build_tree(peg_sorting, _plan(*peg_sorting_steps()))
-    assert not registry.has_implementation("pick")  # planning-only in the standard library
-    with pytest.raises(registry.MissingImplementation, match="'pick'") as error:
-        build_pytrees(spec, peg_sorting)
-    assert error.value.skill == "pick"
+MOVE = ("move", {"from": "room_a", "to": "room_b"})
+
+
+def test_implementation_mode_needs_a_registered_implementation() -> None:
+    gripper = _task("gripper")  # the classic domain: its skills are planning-only
+    spec = build_tree(gripper, _plan(MOVE))
+    assert not registry.has_implementation("move")
+    with pytest.raises(registry.MissingImplementation, match="'move'") as error:
+        build_pytrees(spec, gripper)
+    assert error.value.skill == "move"
     assert registry.GROUP in str(error.value)
 
 
@@ -298,7 +303,7 @@ def test_a_postcondition_observed_false_fails_before_the_effects(peg_in_hole: Ta
 
 
 def test_installed_entry_points_are_found_without_importing(
-    peg_sorting: TaskModel, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     module = "skilang_bt_testpkg"
     (tmp_path / f"{module}.py").write_text(
@@ -310,19 +315,19 @@ def test_installed_entry_points_are_found_without_importing(
     (dist / "METADATA").write_text(
         "Metadata-Version: 2.1\nName: skilang-bt-testpkg\nVersion: 0.1\n"
     )
-    (dist / "entry_points.txt").write_text(f"[skilang.skills]\npick = {module}:Move\n")
+    (dist / "entry_points.txt").write_text(f"[skilang.skills]\nmove = {module}:Move\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.delitem(sys.modules, module, raising=False)
     registry.refresh()
-    assert registry.has_implementation("pick")
-    assert not registry.has_implementation("place")
-    assert registry.registered()["pick"] == f"{module}:Move"
+    assert registry.has_implementation("move")
+    assert not registry.has_implementation("drop")
+    assert registry.registered()["move"] == f"{module}:Move"
     assert module not in sys.modules
-    cls = registry.implementation("pick")
+    cls = registry.implementation("move")
     assert cls.__name__ == "Move" and module in sys.modules
-    steps = peg_sorting_steps()[:2]
-    tree = build_pytrees(build_tree(peg_sorting, _plan(*steps)), peg_sorting, "implementations")
-    assert isinstance(_node(tree, "step2_run"), cls)
+    gripper = _task("gripper")
+    tree = build_pytrees(build_tree(gripper, _plan(MOVE)), gripper, "implementations")
+    assert isinstance(_node(tree, "step1_run"), cls)
     monkeypatch.delitem(sys.modules, module)
 
 
@@ -454,8 +459,8 @@ def test_text_rendering_is_deterministic_and_mentions_every_step(peg_sorting: Ta
         assert f"step{n}_{step.skill} [sequence Ⓜ]" in text
         assert f"step{n}_run: run {step.skill}(" in text
     assert "├── {-} step1_go_to_linear" in text and "└── {-} step12_peg_insertion" in text
-    assert "check pre at(arm, home), not at(arm, slot1)" in text
-    assert "apply add at(arm, slot1); delete at(arm, home)" in text
+    assert "check pre at(arm, home), not at(arm, above_slot1)" in text
+    assert "apply add at(arm, above_slot1); delete at(arm, home)" in text
 
 
 def test_text_shows_learnable_parameters_and_reactive_composites(peg_in_hole: TaskModel) -> None:

@@ -107,7 +107,8 @@ def test_unreachable_and_unsolvable_goals(tmp_path: Path) -> None:
     codes = [d.code for d in result.diagnostics]
     assert "E801" in codes  # hand_empty is never added: relaxed reachability catches it
     # Held, the peg is nowhere; placed, it is not held: both at once is impossible.
-    blocked = UNSOLVABLE.replace("    object_at(peg, slot)\n", "    holding(arm, peg)\n").replace(
+    held = "    holding(arm, peg)\n    approach_of(home, home)\n"  # place(.., home, home) applies
+    blocked = UNSOLVABLE.replace("    object_at(peg, slot)\n", held).replace(
         "goal holding(arm, peg)", "goal holding(arm, peg), object_at(peg, home)"
     )
     for planner in PLANNERS:

@@ -196,5 +196,6 @@ def test_a_damaged_run_directory_is_read_or_refused_cleanly(
             assert "error:" in err, (argv, err)
     if code == 0:
         # a resume that went through leaves the whole budget recorded, one row per id
-        rows = (copy / "evaluations.csv").read_text().splitlines()[1:]
+        # rows end in "\n" only: a damaged field may hold a form feed, which splitlines splits at
+        rows = [r for r in (copy / "evaluations.csv").read_text().split("\n")[1:] if r]
         assert sorted(int(r.split(",", 1)[0]) for r in rows) == [0, 1, 2], rows

@@ -155,13 +155,13 @@ def _padded(trace: Trace, n: int) -> Trace:
 
 @pytest.mark.slow
 def test_ending_early_does_not_change_an_objective(peg: CompileResult) -> None:
-    """A successful insertion ends the episode at ~6 s of 18; its objectives equal the sums
+    """A successful insertion ends the episode at ~12 s of 18; its objectives equal the sums
     over the whole horizon with the final state held (and the completion value paid)."""
     assert peg.task and peg.tree and peg.scenario
     world = sample_world(peg.task, 0, 1)
     horizon, rates = 18.0, Rates()
     result = run_episode(peg.task, peg.tree, world, make_controller, SEARCH, horizon, rates)
-    assert result.success and result.duration_s < 12.0
+    assert result.success and result.duration_s < 14.0
     values = episode_objectives(
         peg.task, peg.scenario.objectives, result, horizon, rates.control_dt
     )

@@ -112,6 +112,18 @@ def test_the_tray_holds_its_pegs_upright_in_their_slots(tmp_path: Path) -> None:
         assert up[2] > np.cos(np.radians(1.0))
 
 
+def _bodies(task: TaskModel) -> set[str]:
+    model = build_scene(task, nominal_world(task)).model
+    return {model.body(b).name for b in range(model.nbody)}
+
+
+def test_a_world_with_its_own_table_gets_no_default_one(tmp_path: Path) -> None:
+    assert "table" in _bodies(_task(tmp_path))
+    bench = "    bench: Table { pose (0.6, 0, 0.18) m }\n    thing: Thing"
+    names = _bodies(_task(tmp_path, SORTING.replace("    thing: Thing", bench)))
+    assert "obj:bench" in names and "table" not in names
+
+
 def test_every_standard_skill_has_an_implementation() -> None:
     text = (ROOT / "stdlib_skills" / "manipulation.sk").read_text()
     skills = re.findall(r"^skill (\w+)\(", text, flags=re.MULTILINE)

@@ -117,7 +117,7 @@ def test_domain_layout(examples: dict[str, TaskModel]) -> None:
     assert "  (:requirements :strips :typing :negative-preconditions)\n" in domain
     assert "    entity - object\n" in domain  # a root type
     assert "    peg - object_1\n" in domain  # the stdlib's `Object`, not PDDL's `object`
-    assert "(approach_of ?p - pose ?obj - object_1)" in domain
+    assert "(approach_of ?p - pose ?of - entity)" in domain
     # every skill with pre and post is an action, in sorted order
     actions = re.findall(r"\(:action (\S+)", domain)
     assert actions == sorted(actions)
@@ -130,7 +130,7 @@ def test_domain_layout(examples: dict[str, TaskModel]) -> None:
 def test_problem_layout(examples: dict[str, TaskModel]) -> None:
     problem = emit_pddl(examples["peg_sorting"]).problem
     assert "    box1 box2 box3 - holebox\n" in problem
-    assert "    tray - object_1\n" in problem
+    assert "    tray - tray)\n" in problem  # the last object line closes :objects
     init = re.search(r"\(:init\n(.*?)\)\n  \(:goal", problem, re.S)
     assert init is not None
     facts = [line.strip().removesuffix(")") + ")" for line in init.group(1).splitlines()]

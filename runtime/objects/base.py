@@ -28,6 +28,8 @@ from skilang.runtime import contact
 from skilang.runtime.world import WorldInstance
 
 ORIGIN, TOP, BOTTOM, CENTER, MOUTH, GRASP = "origin", "top", "bottom", "center", "mouth", "grasp"
+#: `ObjectGeometry.extra` key of a surface the other objects stand on: the scene adds no table.
+SUPPORTS = "supports"
 #: Task objects live in their own MuJoCo namespace, so that any skilang name (`table`, `base`,
 #: `link1`, `tool`, ...) is legal: object `box` is body `obj:box`, its parts `obj:box/ring00`.
 OBJECT_PREFIX = "obj:"
