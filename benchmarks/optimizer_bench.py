@@ -1,14 +1,17 @@
 """Which optimiser back end learns best on our real tasks: the measurement behind the default.
 
-    python benchmarks/optimizer_bench.py [--tasks peg_in_hole push] [--seeds 0 1 2]
-        [--optimizers random optuna hypermapper] [--evaluations 100 60] [--worlds 3]
+    python benchmarks/optimizer_bench.py [--tasks peg_in_hole push] [--seeds 0 1 2 3 4]
+        [--optimizers random optuna optuna:gp hypermapper] [--evaluations 400] [--worlds 3]
 
 Runs every back end on every task with the same budget, worlds and seeds (real episodes, the
-real optimisers), then reports per task the hypervolume after 25, 50, 60 and 100 evaluations
-(median over the seeds, against one reference point per task: the worst loss of every run of
-that task plus 10 % of the range, so all back ends are measured alike) and the optimiser's
-seconds per evaluation. Every back end starts from the same prior initial design of
-`--initial` evaluations. Results go to `--out` (runs and results.json).
+real optimisers; `NAME:SAMPLER` picks an optuna sampler), then reports per task the
+*feasible* hypervolume after 50, 100, 200 and 400 evaluations: only evaluations that meet the
+task's success requirement (`require success >= X` in its learn block) count (all of them for
+a task without one). Medians over the seeds, against one reference point per task, stated in
+the output and results.json: the worst loss of every run of that task plus 10 % of the range,
+so all back ends are measured alike. Also the optimiser's seconds per evaluation. Every back
+end starts from the same prior initial design of `--initial` evaluations. Results go to
+`--out` (runs and results.json); an interrupted benchmark resumes its runs.
 """
 
 from __future__ import annotations
@@ -29,15 +32,15 @@ from skilang.runtime.learning.summary import front_of, hypervolume_curve, loss_m
 from skilang.compiler import compile_file
 
 ROOT = Path(__file__).resolve().parent.parent
-CHECKPOINTS = (25, 50, 60, 100)
+CHECKPOINTS = (50, 100, 200, 400)
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", nargs="+", default=["peg_in_hole", "push"])
     ap.add_argument("--optimizers", nargs="+", default=["random", "optuna", "hypermapper"])
-    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    ap.add_argument("--evaluations", nargs="+", type=int, default=[100], help="budget per task")
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    ap.add_argument("--evaluations", nargs="+", type=int, default=[400], help="budget per task")
     ap.add_argument("--worlds", type=int, default=3)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--initial", type=int, default=10, help="prior initial design, all back ends")
@@ -51,12 +54,17 @@ def main() -> int:
         objectives = compiled.scenario.objectives
         space = SearchSpace(compiled.scenario.parameters)
         names = [o.name for o in objectives]
+        required = compiled.scenario.require_success
         runs: dict[tuple[str, int], list] = {}
         timing: dict[tuple[str, int], float] = {}
         for optimizer in args.optimizers:
             for seed in args.seeds:
-                out = args.out / task / f"{optimizer}-{seed}"
-                directory = RunDirectory(out, space, names)
+                out = args.out / task / f"{optimizer.replace(':', '-')}-{seed}"
+                directory = RunDirectory(out, space, names, required)
+                backend, _, sampler = optimizer.partition(":")
+                options: dict[str, object] = {"initial_samples": args.initial}
+                if sampler:
+                    options["sampler"] = sampler
                 done = len(directory.read()) if directory.evaluations_path.exists() else 0
                 if done < budgets[task]:
                     print(f"{task} {optimizer} seed {seed}: running", file=sys.stderr)
@@ -68,17 +76,23 @@ def main() -> int:
                         worlds=args.worlds,
                         workers=args.workers,
                         seed=seed,
-                        optimizer=optimizer,
-                        options={"initial_samples": args.initial},
+                        optimizer=backend,
+                        options=options,
                     )
                 rows = directory.read()
                 runs[optimizer, seed] = [ev for ev, _ in rows]
                 timing[optimizer, seed] = sum(t for _, t in rows) / max(len(rows), 1)
         every = np.vstack([loss_matrix(evs, objectives) for evs in runs.values()])
         ref = reference_point(every)
-        table: dict[str, object] = {"reference_losses": ref.tolist(), "budget": budgets[task]}
+        table: dict[str, object] = {
+            "reference_losses": ref.tolist(),
+            "budget": budgets[task],
+            "require_success": required,
+        }
         for optimizer in args.optimizers:
-            curves = [hypervolume_curve(runs[optimizer, s], objectives, ref) for s in args.seeds]
+            curves = [
+                hypervolume_curve(runs[optimizer, s], objectives, ref, required) for s in args.seeds
+            ]
             row: dict[str, object] = {}
             for k in CHECKPOINTS:
                 if k <= budgets[task]:
@@ -90,13 +104,19 @@ def main() -> int:
             row["front_has_full_success"] = [
                 any(
                     e.success_rate == 1.0
-                    for e in front_of(runs[optimizer, s], objectives).evaluations
+                    for e in front_of(runs[optimizer, s], objectives, required=required).evaluations
                 )
+                for s in args.seeds
+            ]
+            row["feasible_share"] = [
+                sum(e.feasible(required) for e in runs[optimizer, s]) / len(runs[optimizer, s])
                 for s in args.seeds
             ]
             table[optimizer] = row
         results[task] = table
+        need = "none" if required is None else f"success >= {required:g}"
         print(f"\n{task} (budget {budgets[task]}, {args.worlds} worlds, seeds {args.seeds})")
+        print(f"  requirement {need}; reference point (losses) {[round(x, 4) for x in ref]}")
         cols = [f"hv@{k}" for k in CHECKPOINTS if k <= budgets[task]]
         print(f"  {'optimizer':<12}" + "".join(f"{c:>12}" for c in cols) + f"{'opt s/eval':>12}")
         for optimizer in args.optimizers:

@@ -39,7 +39,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         metavar="DIR#K",
         type=cli_values.policy,
         default=None,
-        help="run Pareto solution K of the learning run in DIR (see skilang pareto); --set "
+        help="run Pareto solution K of the learning run in DIR (see skilang pareto), or "
+        "DIR#chosen, the one its validation on known starts picks (skilang validate); --set "
         "values override its parameters",
     )
     r.add_argument("--seed", type=cli_values.seed, default=0, help="seed of the worlds (default 0)")

@@ -160,14 +160,18 @@ def run_dir(text: str) -> Path:
 
 
 def policy(text: str) -> str:
-    """`DIR#K` (Pareto solution K, a whole number >= 0, of the run in DIR) or `DIR#all`; the
-    run itself is read later (skilang.runtime.learning.assessment.policy_sets)."""
+    """`DIR#K` (Pareto solution K, a whole number >= 0, of the run in DIR), `DIR#chosen` (the
+    one its validation on known starts picks) or `DIR#all`; the run itself is read later
+    (skilang.runtime.learning.assessment.policy_sets)."""
     folder, sep, which = text.rpartition("#")
     if not sep or not folder or "\0" in folder:
-        raise argparse.ArgumentTypeError(f"expected DIR#K or DIR#all, got {_shown(text)}")
-    if which != "all" and not re.fullmatch(r"[0-9]+", which):
         raise argparse.ArgumentTypeError(
-            f"expected DIR#K with K a solution's rank (0, 1, ...) or DIR#all, got {_shown(text)}"
+            f"expected DIR#K, DIR#chosen or DIR#all, got {_shown(text)}"
+        )
+    if which not in ("all", "chosen") and not re.fullmatch(r"[0-9]+", which):
+        raise argparse.ArgumentTypeError(
+            "expected DIR#K with K a solution's rank (0, 1, ...), DIR#chosen or DIR#all, got "
+            f"{_shown(text)}"
         )
     return text
 

@@ -317,12 +317,25 @@ class FreeParam(Node):
     range: ParamRange | None = None
 
 
+class Requirement(Node):
+    """`require success >= 90 %`: a bound on a rate the learned parameters must reach.
+    `value` is the number as written: a percentage when `percent` (the `%` was written), a
+    fraction otherwise; the checker converts it and validates `quantity` and `op`."""
+
+    quantity: Name
+    op: str
+    op_span: Span
+    value: Number
+    percent: bool = False
+
+
 class LearnBlock(Node):
     settings: list[Setting] = []
     optimizers: list[OptimizerDecl] = []
     objectives: list[ObjectiveDecl] = []
     fixes: list[FixParam] = []
     frees: list[FreeParam] = []
+    requirements: list[Requirement] = []
 
 
 class Module(Node):

@@ -358,6 +358,8 @@ def _cmd_compile(args: argparse.Namespace) -> int:
             print(f"  {p.name:<32} {p.type:<6} {rng:<22} default {default} {p.unit}")
     else:
         print("no learnable parameters")
+    if result.scenario.require_success is not None:
+        print(f"learning requires success >= {result.scenario.require_success * 100:g} %")
     print(f"wrote {', '.join(p.name for p in written)} to {out}/")
     return 0
 

@@ -71,6 +71,10 @@ CODES: dict[str, str] = {
     "E705": "unknown or bad learn setting",
     "E706": "fixed or freed parameter conflicts with its declaration",
     "E707": "objective without reward terms",
+    "E720": "unknown quantity in a `require` line (only `success` can be required)",
+    "E721": "required rate outside (0, 100] % or (0, 1], or written with a unit",
+    "E722": "a quantity required twice",
+    "E723": "a requirement compared with an operator other than `>=`",
     # planning
     "E801": "goal predicate unreachable: no skill adds it and the world facts do not hold it",
     "E802": "goal unsolvable: the planner proved no plan exists from the world facts",

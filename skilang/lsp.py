@@ -45,6 +45,7 @@ from pygls.io_ import StdoutWriter
 from pygls.lsp.server import LanguageServer
 
 from skilang import ast
+from skilang.check.learn import REQUIRABLE
 from skilang.diagnostics import Diagnostic
 from skilang.frontend import CheckResult, check_file
 from skilang.loader import SourceError, display_path, module_roots, resolve_use
@@ -315,6 +316,7 @@ def completions(
         add(sorted(REWARD_TERMS), kind.Function, "reward term")
         add(sorted(OPTIMIZERS), kind.Module, "optimizer")
         add(sorted(LEARN_SETTINGS), kind.Property, "learn setting")
+        add(list(REQUIRABLE), kind.Property, "quantity a `require` line can bound")
         add(sorted(by_kind.get("skill", [])), kind.Function, "skill")
         add(sorted(by_kind.get("object", [])), kind.Variable, "object")
     elif block in ("world", "goal", "randomize"):

@@ -318,6 +318,13 @@ class LearnSpec(Frozen):
     seed: int = 0
     optimizer: OptimizerSpec = OptimizerSpec(name="default")
     objectives: list[Objective] = []
+    require_success: float | None = Field(
+        default=None,
+        gt=0.0,
+        le=1.0,
+        description="`require success >= x`: the least success rate (a fraction in (0, 1]) a "
+        "parameter set must reach over its worlds to be feasible; None: no requirement",
+    )
 
 
 # ---- the task -----------------------------------------------------------------------------

@@ -2,13 +2,14 @@
 
 It names the learnable parameters of the planned skill instances (one per `skill.parameter`,
 shared by every planned instance of that skill), their SI ranges, defaults and priors; the
-fixed parameter values; the objectives with their reward terms; the randomisation; the budget;
-and, so that the document is self-contained, the plan and the resolved task model.
+fixed parameter values; the objectives with their reward terms; the success rate a parameter
+set must reach (`require success >= 90 %`); the randomisation; the budget; and, so that the
+document is self-contained, the plan and the resolved task model.
 """
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 from skilang.model import Objective, OptimizerSpec, ParameterDomain, Randomization, TaskModel
 from skilang.plan import Plan
@@ -53,6 +54,9 @@ class Scenario(_Model):
     parameters: list[LearnableParameter]
     fixed: list[FixedParameter]
     objectives: list[Objective]
+    #: `require success >= x`: the least success rate (a fraction in (0, 1]) for a parameter
+    #: set to be feasible; None: every parameter set is feasible
+    require_success: float | None = Field(default=None, gt=0.0, le=1.0)
     randomization: Randomization
     plan: Plan
     task: TaskModel
@@ -98,6 +102,7 @@ def build_scenario(task: TaskModel, plan: Plan) -> Scenario:
         parameters=learnable,
         fixed=fixed,
         objectives=settings.objectives,
+        require_success=settings.require_success,
         randomization=task.randomization,
         plan=plan,
         task=task,

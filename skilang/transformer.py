@@ -641,6 +641,7 @@ class ToAst:
                 "objectives": [c for c in children if isinstance(c, ast.ObjectiveDecl)],
                 "fixes": [c for c in children if isinstance(c, ast.FixParam)],
                 "frees": [c for c in children if isinstance(c, ast.FreeParam)],
+                "requirements": [c for c in children if isinstance(c, ast.Requirement)],
             },
         )
 
@@ -700,6 +701,22 @@ class ToAst:
     def free_param(self, first: Any, last: Any, children: list[Any]) -> ast.FreeParam:
         target, rng = children
         return trusted(ast.FreeParam, {"span": _span(first, last), "target": target, "range": rng})
+
+    def requirement(self, first: Any, last: Any, children: list[Any]) -> ast.Requirement:
+        quantity, op, value, percent = children
+        # `bound_op` gives a `_Part` of its token, `comparison_op` the token itself
+        op_token = op.first if isinstance(op, _Part) else op
+        return trusted(
+            ast.Requirement,
+            {
+                "span": _span(first, last),
+                "quantity": _name(quantity),
+                "op": str(op_token),
+                "op_span": token_span(op_token),
+                "value": value,
+                "percent": percent is not None,
+            },
+        )
 
 
 def module(path: str, result: _Part) -> ast.Module:

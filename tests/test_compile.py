@@ -80,6 +80,8 @@ def test_scenario_is_complete_json(tmp_path: Path) -> None:
     assert data["budget"] == {"evaluations": 400, "worlds": 7, "episode_s": 18.0, "seed": 0}
     assert data["optimizer"] == {"name": "default", "options": {"initial_samples": 60}}
     assert [o["name"] for o in data["objectives"]] == ["insertion", "force"]
+    assert data["require_success"] == 0.9  # `require success >= 90 %`
+    assert data["task"]["learning"]["require_success"] == 0.9
     perturb = data["randomization"]["perturbations"][0]
     assert perturb["clip_high"] == pytest.approx(0.008)
     assert data["randomization"]["starts"][0]["unknown"][0] == "u1"

@@ -101,6 +101,10 @@ CASES: dict[str, str] = {
     "E705": LEARN % "    @@budget 3",
     "E706": LEARN % "    fix peg_insertion.force = -3 N\n    free @@peg_insertion.force",
     "E707": LEARN % "    @@objective o maximize { }",
+    "E720": LEARN % "    require @@speed >= 90 %",
+    "E721": LEARN % "    require success >= @@120 %",
+    "E722": LEARN % "    require success >= 90 %\n    @@require success >= 0.8",
+    "E723": LEARN % "    require success @@> 90 %",
     "E801": WORLD.replace("goal inserted(peg, box)", "goal @@approach_of(home, box)") % "",
     "W101": WORLD.replace(
         "world {",

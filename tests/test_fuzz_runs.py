@@ -97,8 +97,8 @@ def test_any_option_value_parses_or_is_a_usage_error(data: st.DataObject) -> Non
     exits with status 2 and a message; no other exception."""
     command = data.draw(st.sampled_from(sorted(c for c in VALUED if VALUED[c])))
     options = data.draw(st.lists(st.sampled_from(VALUED[command]), min_size=1, max_size=3))
-    argv = [command, PEG] if command not in ("lsp", "pareto") else [command]
-    if command == "pareto":
+    argv = [command, PEG] if command not in ("lsp", "pareto", "validate") else [command]
+    if command in ("pareto", "validate"):
         argv.append(str(ROOT))
     for opt in options:
         argv += [opt, data.draw(NASTY)]

@@ -11,7 +11,7 @@ from helpers import ROOT
 
 from skilang.compiler import compile_file
 from skilang.model import LearnSpec, TaskModel
-from skilang.parser import _parser
+from skilang.parser import _parser, keywords
 from skilang.schema import LEARN_SETTINGS
 from skilang.units import ATOMS
 
@@ -69,3 +69,13 @@ def test_the_planner_names_are_one_list() -> None:
     (planner,) = [a for a in compile_parser._actions if a.dest == "planner"]
     assert tuple(planner.choices) == PLANNERS and planner.default == DEFAULT_PLANNER
     assert [get_planner(name).name for name in PLANNERS] == list(PLANNERS)
+
+
+def test_the_editor_grammar_s_keywords_are_the_parser_s() -> None:
+    """The VS Code grammar repeats the keywords (`require`, ...): the same set as the parser's."""
+    text = (ROOT / "editors/vscode/syntaxes/skilang.tmLanguage.json").read_text(encoding="utf-8")
+    grammar = json.loads(text)
+    (pattern,) = grammar["repository"]["keywords"]["patterns"]
+    listed = re.fullmatch(r"\\b\(\?:([a-z_|]+)\)\\b", pattern["match"])
+    assert listed is not None
+    assert sorted(listed.group(1).split("|")) == keywords()

@@ -1,14 +1,20 @@
 """The optimiser back ends on tiny budgets with real Optuna and HyperMapper: the same seed gives
 the same suggestions (whatever order results come back in), a resumed back end never proposes a
 completed parameter set again, HyperMapper's child works from any directory and fails loudly,
-parameter names stay apart, options are checked against the schema."""
+parameter names stay apart, options are checked against the schema. The model-based back ends
+learn (their proposals follow the results they are told: a no-op `tell` fails that) and use
+the constraint (a result's violation: proposals land in the feasible region more often)."""
 
 from __future__ import annotations
 
+import csv
 import importlib.util
+import json
 import re
 import shutil
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import given, settings
@@ -23,6 +29,7 @@ from skilang.runtime.learning.optimizers.hypermapper_backend import (
     HyperMapperOptimizer,
     hypermapper_names,
 )
+from skilang.runtime.learning.optimizers.optuna_backend import OptunaOptimizer
 from skilang.runtime.learning.space import Params, SearchSpace
 
 from skilang.scenario import LearnableParameter
@@ -52,20 +59,44 @@ def _losses(p: Params) -> list[float]:
     return [(x - 0.3) ** 2 + int(p["a.n"]) * 0.01, abs(x + 0.2) + (p["a.c"] == "u")]
 
 
-def _make(name: str, workdir: Path, workers: int = 1, **options: object) -> Optimizer:
+#: A toy problem: a parameter set's losses and its violation (None: no requirement).
+Problem = Callable[[Params], tuple[list[float], float | None]]
+
+
+def _plain(p: Params) -> tuple[list[float], float | None]:
+    return _losses(p), None
+
+
+def _constrained(p: Params) -> tuple[list[float], float | None]:
+    """`_losses` with a requirement that x <= -0.25 meets (the design of seed 11 misses it)."""
+    return _losses(p), float(p["a.x"]) + 0.25
+
+
+def _make(
+    name: str, workdir: Path, workers: int = 1, *, budget: int = 10, seed: int = 11, **options: Any
+) -> Optimizer:
     shutil.rmtree(workdir, ignore_errors=True)
     opts = {"initial_samples": 3, **(HM if name == "hypermapper" else {}), **options}
-    return make_optimizer(name, opts, _space(), 2, 11, budget=10, workers=workers, workdir=workdir)
+    return make_optimizer(
+        name, opts, _space(), 2, seed, budget=budget, workers=workers, workdir=workdir
+    )
 
 
-def _drive(opt: Optimizer, n: int, workers: int, seen: list[Params], reverse: bool = False):  # type: ignore[no-untyped-def]
+def _drive(
+    opt: Optimizer,
+    n: int,
+    workers: int,
+    seen: list[Params],
+    reverse: bool = False,
+    problem: Problem = _plain,
+) -> list[Params]:
     """Ask and tell until n results; a batch's results told in reverse when `reverse`."""
     try:
         while len(seen) < n:
             batch = opt.ask(min(workers, n - len(seen)))
             assert batch, f"{opt.name} suggested nothing after {len(seen)}"
             for s in reversed(batch) if reverse else batch:
-                opt.tell(s.key, s.params, _losses(s.params))
+                opt.tell(s.key, s.params, *problem(s.params))
             seen.extend(s.params for s in batch)
     finally:
         opt.close()
@@ -79,17 +110,20 @@ BACKENDS = [
 ]
 
 
+@pytest.mark.parametrize("problem", [_plain, _constrained], ids=["plain", "constrained"])
 @pytest.mark.parametrize(("name", "options"), BACKENDS)
 def test_same_seed_same_suggestions_and_a_resume_continues_them(
-    name: str, options: dict[str, object], tmp_path: Path
+    name: str, options: dict[str, object], problem: Problem, tmp_path: Path
 ) -> None:
-    full = _drive(_make(name, tmp_path / "a", **options), 10, 1, [])
-    assert full == _drive(_make(name, tmp_path / "b", **options), 10, 1, [])
-    part = _drive(_make(name, tmp_path / "c", **options), 6, 1, [])
+    """Also with violations: a fresh back end observing the results with their violations
+    proposes exactly what the uninterrupted one does next."""
+    full = _drive(_make(name, tmp_path / "a", **options), 10, 1, [], problem=problem)
+    assert full == _drive(_make(name, tmp_path / "b", **options), 10, 1, [], problem=problem)
+    part = _drive(_make(name, tmp_path / "c", **options), 6, 1, [], problem=problem)
     resumed = _make(name, tmp_path / "d", **options)
     for p in part:
-        resumed.observe(p, _losses(p))
-    assert _drive(resumed, 10, 1, list(part)) == full
+        resumed.observe(p, *problem(p))
+    assert _drive(resumed, 10, 1, list(part), problem=problem) == full
 
 
 def test_optuna_gp_without_torch_is_a_clear_error(tmp_path: Path) -> None:
@@ -205,3 +239,152 @@ def test_options_are_checked_against_the_schema() -> None:
     ]:
         with pytest.raises(OptimizerError, match=re.escape(fragment)):
             check_options(name, options)
+
+
+# ---- the constraint, and learning at all ------------------------------------------------------
+
+
+def _landscape(center: float) -> Problem:
+    """Two objectives whose Pareto set is x in [center, center + 0.2], a requirement met
+    within 0.5 of center: where a back end that learns proposes depends on center."""
+
+    def problem(p: Params) -> tuple[list[float], float | None]:
+        x = float(p["a.x"])
+        losses = [
+            (x - center) ** 2 + 0.01 * int(p["a.n"]),
+            (x - center - 0.2) ** 2 + 0.3 * (p["a.c"] == "u"),
+        ]
+        return losses, abs(x - center) - 0.5
+
+    return problem
+
+
+def _optimum_out_of_bounds(p: Params) -> tuple[list[float], float | None]:
+    """The objectives' Pareto set (x in [0.5, 0.8]) misses the requirement (met for x <= 0)."""
+    x = float(p["a.x"])
+    return [(x - 0.8) ** 2 + 0.01 * int(p["a.n"]), (x - 0.5) ** 2 + 0.2 * (p["a.c"] == "u")], x
+
+
+def _unconstrained(problem: Problem) -> Problem:
+    return lambda p: (problem(p)[0], None)
+
+
+#: The model-based back ends, their options and a budget (evaluations) at which they have
+#: learnt: NSGA-II breeds only after its first population (50).
+LEARNERS = [
+    pytest.param("optuna", {"sampler": "tpe"}, 40, id="optuna-tpe"),
+    pytest.param("optuna", {"sampler": "nsga2"}, 160, id="optuna-nsga2"),
+    pytest.param("hypermapper", {}, 26, id="hypermapper", marks=pytest.mark.slow),
+]
+DESIGN = 8
+
+
+def _proposals(
+    name: str, options: dict[str, object], n: int, problem: Problem, workdir: Path
+) -> list[float]:
+    """x of the proposals after the initial design, each told its result under `problem`."""
+    opt = _make(name, workdir, budget=n, seed=5, initial_samples=DESIGN, **options)
+    return [float(p["a.x"]) for p in _drive(opt, n, 1, [], problem=problem)[DESIGN:]]
+
+
+def _followed(name: str, options: dict[str, object], n: int, workdir: Path) -> float:
+    """How far the later half of the proposals (after a learner's start-up) follows the
+    landscape they are told: their mean x told the one centred at +0.5 minus told the one at
+    -0.5 (1 for proposals in the Pareto sets, 0 for a back end that ignores its results: the
+    proposals are the seed's alone then)."""
+    half = (n - DESIGN) // 2
+    a = _proposals(name, options, n, _landscape(0.5), workdir / "a")[-half:]
+    b = _proposals(name, options, n, _landscape(-0.5), workdir / "b")[-half:]
+    return sum(a) / half - sum(b) / half
+
+
+@pytest.mark.parametrize(("name", "options", "n"), LEARNERS)
+def test_a_model_based_back_end_proposes_where_its_results_are_good(
+    name: str, options: dict[str, object], n: int, tmp_path: Path
+) -> None:
+    followed = _followed(name, options, n, tmp_path)
+    assert followed > 0.5, followed
+
+
+def test_a_back_end_whose_tell_does_nothing_fails_the_learning_check(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The check above is not met by a sampler that proposes from its seed alone."""
+    monkeypatch.setattr(OptunaOptimizer, "_tell", lambda self, *args: None)
+    assert _followed("optuna", {"sampler": "tpe"}, 40, tmp_path) == 0.0
+
+
+def _feasible_share(
+    name: str, options: dict[str, object], n: int, problem: Problem, workdir: Path
+) -> float:
+    xs = _proposals(name, options, n, problem, workdir)
+    return sum(x <= 0.0 for x in xs) / len(xs)
+
+
+@pytest.mark.parametrize(("name", "options", "n"), LEARNERS)
+def test_the_violation_steers_proposals_into_the_feasible_region(
+    name: str, options: dict[str, object], n: int, tmp_path: Path
+) -> None:
+    """The objectives pull towards x in [0.5, 0.8], the requirement holds for x <= 0: told the
+    violations, a back end proposes feasible parameters more often than told none."""
+    problem = _optimum_out_of_bounds
+    told = _feasible_share(name, options, n, problem, tmp_path / "c")
+    blind = _feasible_share(name, options, n, _unconstrained(problem), tmp_path / "u")
+    assert told > blind + 0.1, (told, blind)
+
+
+def test_random_search_ignores_the_violation(tmp_path: Path) -> None:
+    problem = _optimum_out_of_bounds
+    told = _proposals("random", {}, 20, problem, tmp_path / "c")
+    assert told == _proposals("random", {}, 20, _unconstrained(problem), tmp_path / "u")
+
+
+def test_a_violation_must_be_finite(tmp_path: Path) -> None:
+    opt = _make("optuna", tmp_path)
+    s = opt.ask(1)[0]
+    with pytest.raises(ValueError, match="finite"):
+        opt.tell(s.key, s.params, _losses(s.params), float("nan"))
+
+
+@pytest.mark.parametrize(
+    ("violations", "declared"),
+    [([None, None, None], False), ([-0.1, 0.0, -0.2], False), ([0.1, -0.1, 0.2], True)],
+    ids=["no-requirement", "all-feasible", "met-and-missed"],
+)
+def test_hypermapper_declares_its_feasibility_output_once_results_meet_and_miss(
+    violations: list[float | None], declared: bool, tmp_path: Path
+) -> None:
+    """HyperMapper's classifier needs feasible and infeasible results (it samples at random
+    until it has both): the scenario declares the output, the resume data carry the flags,
+    only then."""
+    opt = HyperMapperOptimizer(_space(), 2, 1, 3, budget=6, workdir=tmp_path)
+    try:
+        for s, v in zip(opt.ask(3), violations, strict=True):
+            opt.tell(s.key, s.params, _losses(s.params), v)
+        config = json.loads(opt._config(3).read_text())
+    finally:
+        opt.close()
+    assert ("feasible_output" in config) == declared
+    with (tmp_path / "resume.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    if declared:
+        assert config["feasible_output"]["enable_feasible_predictor"] is True
+        assert [row["feasible"] for row in rows] == ["False", "True", "False"]
+    else:
+        assert all("feasible" not in row for row in rows)
+
+
+@pytest.mark.slow
+def test_hypermapper_constrained_resumes_before_and_after_its_feasibility_restart(
+    tmp_path: Path,
+) -> None:
+    """The design misses the requirement, a later result meets it: the child restarts with
+    the feasibility output; a run resumed before or after that continues as the full one."""
+    full = _drive(_make("hypermapper", tmp_path / "a"), 8, 1, [], problem=_constrained)
+    assert all((_constrained(p)[1] or 0.0) > 0 for p in full[:3])  # so the restart path runs
+    assert "feasible_output" in json.loads((tmp_path / "a" / "scenario.json").read_text())
+    for cut in (4, 6):
+        resumed = _make("hypermapper", tmp_path / f"r{cut}")
+        for p in full[:cut]:
+            resumed.observe(p, *_constrained(p))
+        assert _drive(resumed, 8, 1, full[:cut], problem=_constrained) == full, cut

@@ -2,11 +2,16 @@
 from known and unknown start configurations, plots and a results table.
 
     python docs/experiments/paper.py --task peg_in_hole   # or push
-        [--runs 4] [--evaluations 100] [--worlds 7] [--episodes 2] [--workers 2]
-        [--out runs/experiments/<task>]
+        [--runs 4] [--evaluations 100] [--worlds 7] [--episodes 2] [--validation-worlds 10]
+        [--workers 2] [--out runs/experiments/<task>]
 
 Seeded throughout (learning run r uses seed r; the evaluations use seed 1000); every step
 resumes from what `--out` already holds, so a stopped experiment continues where it stopped.
+The solution chosen from each run's front is the one `skilang validate` rates best on the
+known starts (runtime/learning/validation.py `chosen`: the highest lower bound of the 95 %
+Wilson interval over `--validation-worlds` fresh worlds per known start, seeded from the
+run's seed): the choice uses neither the unknown starts nor the evaluation's worlds it is
+then scored on.
 Writes `<out>/results.json`, `<out>/results.md`, `<out>/success.png` (success rates per method
 and start set, box plot) and `<out>/fronts.png` (every run's front).
 """
@@ -15,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 from pathlib import Path
@@ -22,6 +28,7 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[2]
 EVAL_SEED = 1000
+CHOSEN = "learned (chosen by validation)"
 
 
 def main() -> int:
@@ -31,6 +38,12 @@ def main() -> int:
     ap.add_argument("--evaluations", type=int, default=100)
     ap.add_argument("--worlds", type=int, default=7, help="worlds per learning evaluation")
     ap.add_argument("--episodes", type=int, default=2, help="worlds per start when evaluating")
+    ap.add_argument(
+        "--validation-worlds",
+        type=int,
+        default=10,
+        help="fresh worlds per known start when validating a front to choose from it",
+    )
     ap.add_argument("--random-sets", type=int, default=10)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None)
@@ -46,6 +59,7 @@ def main() -> int:
     )
     from skilang.runtime.learning.loop import learn
     from skilang.runtime.learning.records import RunDirectory
+    from skilang.runtime.learning.validation import chosen
 
     from skilang.compiler import compile_file
 
@@ -56,9 +70,11 @@ def main() -> int:
     objectives = compiled.scenario.objectives
     known, unknown = start_names(compiled, "known"), start_names(compiled, "unknown")
 
-    def cached(path: Path, make: Any) -> dict[str, Any]:
+    def cached(path: Path, make: Any, fresh: Any = lambda report: True) -> dict[str, Any]:
         if path.exists():
-            return json.loads(path.read_text())
+            report = json.loads(path.read_text())
+            if fresh(report):
+                return report
         report = make()
         write_report(report, path.parent, path.name[len("evaluation-") : -len("-all.json")])
         return report
@@ -66,6 +82,7 @@ def main() -> int:
     wall: dict[str, float] = {}
     learned: list[dict[str, Any]] = []
     fronts: list[list[dict[str, Any]]] = []
+    picks: list[tuple[dict[str, Any], dict[str, Any]]] = []  # (validated pick, evaluated set)
     for r in range(args.runs):
         run = out / f"run-{r}"
         space_names = [o.name for o in objectives]
@@ -87,6 +104,9 @@ def main() -> int:
             wall[f"learn run-{r}"] = result.timing["wall_s"]
         summary = json.loads((run / "summary.json").read_text())
         fronts.append(summary["front"])
+        if not summary["front"]:  # no evaluation met the task's success requirement
+            print(f"run {r} has an empty front: nothing to evaluate or choose", file=sys.stderr)
+            continue
         print(
             f"evaluating the front of run {r} ({len(summary['front'])} solutions)", file=sys.stderr
         )
@@ -96,8 +116,16 @@ def main() -> int:
                 compiled, policy_sets(f"{run}#all"), starts="all", episodes=args.episodes,
                 seed=EVAL_SEED, workers=args.workers, log=run / "workers.log",
             ),
+            # a run resumed with a larger budget has a new front: evaluate it again
+            lambda report, front=summary["front"]: sorted(
+                s["source"]["evaluation"] for s in report["sets"]
+            ) == sorted(item["id"] for item in front),
         )  # fmt: skip
         learned.append(report)
+        validation = validated(run, summary, args.validation_worlds, args.workers)
+        pick = chosen(validation)
+        evaluated = next(s for s in report["sets"] if s["source"]["evaluation"] == pick["id"])
+        picks.append((pick, evaluated))
     base = out / "baselines"
     print("evaluating the baselines", file=sys.stderr)
     planner = cached(
@@ -116,11 +144,10 @@ def main() -> int:
         ),
     )  # fmt: skip
 
-    chosen = [choose_for_success(rep, objectives) for rep in learned]
     methods = {
         "planner": planner["sets"],
         "random": rand["sets"],
-        "learned (chosen for success)": chosen,
+        CHOSEN: [s for _, s in picks],
         "learned (whole fronts)": [s for rep in learned for s in rep["sets"]],
     }
     table = {}
@@ -141,8 +168,13 @@ def main() -> int:
                 "known": rate(s, known),
                 "unknown": rate(s, unknown),
                 "learning_success": s["source"]["learning_success_rate"],
+                "validated_known": {
+                    "success_rate": pick["success_rate"],
+                    "interval_95": pick["interval"],
+                    "episodes": pick["episodes"],
+                },
             }
-            for s in chosen
+            for pick, s in picks
         ],
         "front_sizes": [len(f) for f in fronts],
         "average_front_size": statistics.mean(len(f) for f in fronts),
@@ -163,24 +195,30 @@ def rate(s: dict[str, Any], names: list[str]) -> float:
 
 
 def stats(values: list[float]) -> dict[str, float]:
+    if not values:  # every run's front empty: no evaluation met the success requirement
+        return {"median": math.nan, "q1": math.nan, "q3": math.nan, "n": 0}
     q = statistics.quantiles(values, n=4) if len(values) > 1 else [values[0]] * 3
     return {"median": statistics.median(values), "q1": q[0], "q3": q[2], "n": len(values)}
 
 
-def choose_for_success(report: dict[str, Any], objectives: Any) -> dict[str, Any]:
-    """The operator's choice from a front, made with learning data only: the solution whose
-    learning evaluation succeeded most often, ties broken by the first objective."""
-    first = objectives[0]
-    sign = 1.0 if first.direction == "maximize" else -1.0
+def validated(run: Path, summary: dict[str, Any], worlds: int, workers: int) -> dict[str, Any]:
+    """The run's validation on known starts (`skilang validate RUN --worlds W`): the stored
+    one if it covers today's whole front with `worlds` worlds per start, else made and
+    stored (validation-known.json)."""
+    from skilang.runtime.learning.validation import read_validation, validate, write_validation
 
-    def key(s: dict[str, Any]) -> tuple[float, float]:
-        value = s["source"]["learning_objectives"][first.name]
-        return (
-            s["source"]["learning_success_rate"],
-            sign * (value if value is not None else -1e300),
-        )
-
-    return max(report["sets"], key=key)
+    stored = read_validation(run, "known")
+    ids = sorted(item["id"] for item in summary["front"])
+    if (
+        stored is not None
+        and stored["worlds_per_start"] == worlds
+        and sorted(s["id"] for s in stored["solutions"]) == ids
+    ):
+        return stored
+    print(f"validating the front of {run.name} on known starts", file=sys.stderr)
+    document = validate(run, worlds=worlds, starts="known", workers=workers)
+    write_validation(run, document)
+    return document
 
 
 def plot(
@@ -196,7 +234,7 @@ def plot(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    shown = ["planner", "random", "learned (chosen for success)"]
+    shown = ["planner", "random", CHOSEN]
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
     for ax, (group, names) in zip(axes, (("known", known), ("unknown", unknown)), strict=True):
         data = [[rate(s, names) * 100 for s in methods[m]] for m in shown]

@@ -60,12 +60,29 @@ def planner_baseline(compiled: CompileResult) -> ParameterSet:
     return ParameterSet("planner", {}, {"kind": "planner", "defaults": defaults})
 
 
-def random_sets(compiled: CompileResult, n: int, seed: int) -> list[ParameterSet]:
+def random_sets(
+    compiled: CompileResult,
+    n: int,
+    seed: int,
+    ranges: dict[str, tuple[float, float]] | None = None,
+) -> list[ParameterSet]:
+    """`n` sets drawn uniformly from the learnable ranges, or, for the parameters `ranges`
+    names, from those (SI; within the learnable range, e.g. the paper's baseline ranges); the
+    ranges used are in each set's source (the report states them)."""
     assert compiled.scenario is not None
-    space = SearchSpace(compiled.scenario.parameters)
+    ranges = ranges or {}
+    parameters = [
+        p.model_copy(update={"low": ranges[p.name][0], "high": ranges[p.name][1]})
+        if p.name in ranges
+        else p
+        for p in compiled.scenario.parameters
+    ]
+    space = SearchSpace(parameters)
     rng = np.random.default_rng([seed, 5])
+    used = {p.name: [p.low, p.high] for p in parameters if p.low is not None}
+    source = {"kind": "random", "ranges": used, "narrowed": sorted(ranges)}
     return [
-        ParameterSet(f"random-{i}", space.sample_uniform(rng), {"kind": "random", "index": i})
+        ParameterSet(f"random-{i}", space.sample_uniform(rng), {**source, "index": i})
         for i in range(n)
     ]
 
@@ -94,12 +111,25 @@ class _Solution(BaseModel):
     success_rate: Annotated[float, Field(ge=0.0, le=1.0, strict=True)]
 
 
+class _Requirement(BaseModel):
+    success_at_least: Annotated[float, Field(gt=0.0, le=1.0, strict=True)]
+    feasible_evaluations: Annotated[StrictInt, Field(ge=0)]
+
+
+class _Closest(BaseModel):
+    id: Annotated[StrictInt, Field(ge=0)]
+    params: dict[StrictStr, StrictInt | Finite | StrictStr]
+    success_rate: Annotated[float, Field(ge=0.0, le=1.0, strict=True)]
+
+
 class _Summary(BaseModel):
     """What `pareto` and `--policy` read of summary.json (summary.summary_dict writes it)."""
 
     evaluations: Annotated[StrictInt, Field(ge=0)]
     objectives: list[_Objective]
     front: list[_Solution]
+    requirement: _Requirement | None = None
+    closest: list[_Closest] = []
 
 
 def read_summary(folder: Path) -> dict[str, Any]:
@@ -147,13 +177,15 @@ def policy_sets(spec: str) -> list[ParameterSet]:
     folder, sep, which = spec.rpartition("#")
     if not sep or not folder or "\0" in folder:
         raise ValueError(f"--policy {printable(spec)!r}: expected DIR#K or DIR#all")
-    if which != "all" and not re.fullmatch(r"[0-9]+", which):
+    if which not in ("all", "chosen") and not re.fullmatch(r"[0-9]+", which):
         raise ValueError(
-            f"--policy {printable(spec)!r}: K must be a solution's rank (0, 1, ...) or all"
+            f"--policy {printable(spec)!r}: K must be a solution's rank (0, 1, ...), chosen or all"
         )
     summary = read_summary(Path(folder))
     front = summary["front"]
     shown, where = repr(printable(spec)), printable(str(Path(folder) / SUMMARY))
+    if which == "chosen":
+        which = str(_validated_rank(Path(folder), front, shown))
     if which == "all":
         if not front:
             raise SummaryError(f"--policy {shown}: the Pareto front in {where} is empty")
@@ -178,6 +210,36 @@ def policy_sets(spec: str) -> list[ParameterSet]:
         )
         for item in chosen
     ]
+
+
+def _validated_rank(folder: Path, front: list[dict[str, Any]], shown: str) -> int:
+    """The rank of the front solution the run's validation on known starts chooses
+    (validation.chosen). Raises SummaryError when there is no such validation or the one
+    there is no longer covers the front."""
+    from skilang.runtime.learning.validation import ValidateError, chosen, read_validation
+
+    try:
+        validation = read_validation(folder, "known")
+    except ValidateError as exc:
+        raise SummaryError(f"--policy {shown}: {exc}") from None
+    if validation is None:
+        raise SummaryError(
+            f"--policy {shown}: the run has no validation on known starts: run "
+            f"`skilang validate {printable(str(folder))} --starts known` first"
+        )
+    try:
+        pick = chosen(validation)
+    except (KeyError, TypeError, ValueError, IndexError):
+        raise SummaryError(
+            f"--policy {shown}: the validation on known starts names no solution to choose"
+        ) from None
+    ranks = {int(item["id"]): int(item["rank"]) for item in front}
+    if int(pick["id"]) not in ranks:
+        raise SummaryError(
+            f"--policy {shown}: the validated choice (evaluation {pick['id']}) is no longer on "
+            f"the front: validate {printable(str(folder))} again"
+        )
+    return ranks[int(pick["id"])]
 
 
 def assess(

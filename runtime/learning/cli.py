@@ -143,10 +143,35 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_front(summary: dict[str, Any], out: Any) -> None:
+def _print_front(
+    summary: dict[str, Any], out: Any, validations: list[dict[str, Any]] | None = None
+) -> None:
+    """The front as text; `validations` (validation.front_validations) add each solution's
+    validated success rate and 95 % interval, per start set validated."""
+    from skilang.runtime.learning.validation import percent_interval
+
     objectives = [o["name"] for o in summary["objectives"]]
     front = summary["front"]
-    print(f"Pareto front: {len(front)} of {summary['evaluations']} evaluations", file=out)
+    requirement = summary.get("requirement")
+    if requirement is None:
+        print(f"Pareto front: {len(front)} of {summary['evaluations']} evaluations", file=out)
+    else:
+        need = f"success >= {requirement['success_at_least'] * 100:g} %"
+        feasible = requirement["feasible_evaluations"]
+        print(
+            f"Pareto front of the feasible evaluations ({need}): {len(front)} of {feasible} "
+            f"feasible, {summary['evaluations']} evaluations",
+            file=out,
+        )
+        if not feasible:
+            print(f"  no evaluation met {need}; the closest:", file=out)
+            for item in summary.get("closest", []):
+                params = ", ".join(f"{k}={_shown(v)}" for k, v in item["params"].items())
+                print(
+                    f"    eval {item['id']:<4} success {item['success_rate'] * 100:.0f} %  "
+                    f"{params}",
+                    file=out,
+                )
     for item in front:
         params = ", ".join(
             f"{k}={v}" if isinstance(v, str) else f"{k}={v:.4g}" for k, v in item["params"].items()
@@ -155,25 +180,72 @@ def _print_front(summary: dict[str, Any], out: Any) -> None:
             f"{n}={item['objectives'][n]:.4g}" if item["objectives"][n] is not None else f"{n}=nan"
             for n in objectives
         )
+        validated = "".join(
+            f"validated {v['starts']} {percent_interval(v['solutions'][item['id']])}  "
+            for v in validations or []
+            if item["id"] in v["solutions"]
+        )
         print(
             f"  #{item['rank']:<3} eval {item['id']:<4} {values}  "
-            f"success {item['success_rate'] * 100:.0f} %  {params}",
+            f"success {item['success_rate'] * 100:.0f} %  {validated}{params}",
             file=out,
         )
 
 
+def baseline_ranges(scenario: Any, specs: list[str]) -> dict[str, tuple[float, float]]:
+    """`--range SKILL.PARAM=LOW..HIGH[unit]` -> {name: (low, high)} in SI units, each a range
+    within the parameter's learnable one. Raises ValueError (or RunError) naming the option."""
+    from skilang.runtime.cli import parse_setting
+    from skilang.runtime.runner import RunError, resolve_settings
+
+    out: dict[str, tuple[float, float]] = {}
+    for spec in specs:
+        name, sep, bounds = spec.partition("=")
+        low, dots, high = bounds.partition("..")
+        if not sep or not dots:
+            raise ValueError(f"--range {spec!r}: expected SKILL.PARAM=LOW..HIGH[unit]")
+        try:
+            a = parse_setting(f"{name}={low}")
+            b = parse_setting(f"{name}={high}")
+            lo = resolve_settings(scenario, [(a[0], a[1], a[2] or b[2])])[a[0]]
+            hi = resolve_settings(scenario, [(b[0], b[1], b[2])])[b[0]]
+        except (ValueError, RunError) as exc:  # their messages name `--set NAME`
+            reason = str(exc).split(": ", 1)[-1]
+            raise ValueError(f"--range {spec!r}: {reason}") from None
+        if not float(lo) < float(hi):
+            raise ValueError(f"--range {spec!r}: LOW must be below HIGH")
+        out[a[0]] = (float(lo), float(hi))
+    return out
+
+
+def _shown(value: Any) -> str:
+    return value if isinstance(value, str) else f"{value:.4g}"
+
+
 def _cmd_pareto(args: argparse.Namespace) -> int:
     from skilang.runtime.learning.assessment import SummaryError, read_summary
+    from skilang.runtime.learning.validation import front_validations
 
     try:
         summary = read_summary(args.dir)
     except SummaryError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    validations, warnings = front_validations(args.dir, summary["front"])
+    for warning in warnings:
+        print(f"warning: {warning}", file=sys.stderr)
     if args.json:
-        print(json.dumps({"front": summary["front"], "objectives": summary["objectives"]}))
+        print(
+            json.dumps(
+                {
+                    "front": summary["front"],
+                    "objectives": summary["objectives"],
+                    "validations": validations,
+                }
+            )
+        )
     else:
-        _print_front(summary, sys.stdout)
+        _print_front(summary, sys.stdout, validations)
     return 0
 
 
@@ -207,6 +279,14 @@ def register_evaluate(sub: argparse._SubParsersAction) -> None:
     )
     what.add_argument("--baseline", choices=("planner", "random"), help="a baseline")
     p.add_argument("--sets", type=values.count, default=10, help="random baseline: how many sets")
+    p.add_argument(
+        "--range",
+        action="append",
+        default=[],
+        metavar="SKILL.PARAM=LOW..HIGH",
+        help="random baseline: draw this parameter from [LOW, HIGH] (a unit after HIGH, e.g. "
+        "peg_insertion.force=-7.5..-2.5N) instead of its learnable range; repeatable",
+    )
     p.add_argument(
         "--starts",
         choices=("known", "unknown", "all"),
@@ -262,7 +342,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             sets, what = [planner_baseline(compiled)], "planner"
             folder = args.out or Path("runs") / f"{compiled.scenario.task_name}-baselines"
         else:
-            sets, what = random_sets(compiled, args.sets, args.seed), "random"
+            ranges = baseline_ranges(compiled.scenario, args.range)
+            sets = random_sets(compiled, args.sets, args.seed, ranges)
+            what = "random-ranges" if ranges else "random"  # its own report file
             folder = args.out or Path("runs") / f"{compiled.scenario.task_name}-baselines"
         folder.mkdir(parents=True, exist_ok=True)
         report = assess(
@@ -291,3 +373,118 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         print(f"  {s['label']:<22} success {s['success_rate'] * 100:5.1f} %   {per}")
     print(f"wrote {path}")
     return 0
+
+
+def register_validate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "validate",
+        help="re-evaluate a run's front solutions on fresh worlds (95 %% intervals)",
+        description="Run the Pareto solutions of the learning run in DIR (pareto.csv, in rank "
+        "order) again on worlds the run never drew -- the same worlds for every solution -- "
+        "and report each one's success rate with a 95 % Wilson score interval, its mean "
+        "objectives and per-start figures. Writes DIR/validation-STARTS.json (replacing an "
+        "earlier validation on the same start set; the learning records are never touched); "
+        "`skilang pareto DIR` shows the validated rates.",
+    )
+    p.add_argument("dir", metavar="DIR", type=values.run_dir)
+    p.add_argument(
+        "--top",
+        type=values.count,
+        default=None,
+        metavar="K",
+        help="validate the first K solutions by rank (default: the whole front)",
+    )
+    p.add_argument(
+        "--worlds",
+        type=values.worlds,
+        default=10,
+        metavar="N",
+        help="fresh worlds per start configuration (default 10)",
+    )
+    p.add_argument(
+        "--starts",
+        choices=("known", "unknown", "all"),
+        default="known",
+        help="start configurations (default: known, the ones the run learned from)",
+    )
+    p.add_argument("--workers", type=values.workers, default=None, metavar="K")
+    p.add_argument(
+        "--seed",
+        type=values.seed,
+        default=None,
+        metavar="S",
+        help="seed of the fresh worlds, not the run's (default: derived from the run's, stated)",
+    )
+    p.add_argument(
+        "--task",
+        metavar="FILE",
+        default=None,
+        help="the run's task file, where it moved (default: the one run.json names)",
+    )
+    p.add_argument("--json", action="store_true", help="the report as JSON on stdout")
+    p.set_defaults(func=_cmd_validate)
+    long_running(p)
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from skilang.runtime.learning.validation import (
+        ValidateError,
+        path_of,
+        percent_interval,
+        validate,
+        write_validation,
+    )
+
+    replaces = path_of(args.dir, args.starts).exists()
+    try:
+        report = validate(
+            args.dir,
+            top=args.top,
+            worlds=args.worlds,
+            starts=args.starts,
+            workers=args.workers,
+            seed=args.seed,
+            task_file=args.task,
+        )
+        path = write_validation(args.dir, report)
+    except (ValidateError, ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted: no validation written", file=sys.stderr)
+        return 130
+    if args.json:
+        print(json.dumps({"file": str(path), **report}, indent=2))
+        return 0
+    names = report["start_names"]
+    print(
+        f"{report['task']}: {report['validated']} of {report['front_size']} front solutions, "
+        f"{len(names)} {args.starts} start(s) x {args.worlds} fresh worlds, seed "
+        f"{report['seed']}, {report['seed_source']}"
+    )
+    objectives = [o["name"] for o in report["objectives"]]
+    for s in report["solutions"]:
+        means = ", ".join(
+            f"{n}={s['objectives'][n]:.4g}" if s["objectives"].get(n) is not None else f"{n}=nan"
+            for n in objectives
+        )
+        print(
+            f"  #{s['rank']:<3} eval {s['id']:<4} success {percent_interval(s)}  {means}  "
+            f"(learning {s['learning']['success_rate'] * 100:.0f} %)"
+            + _requirement_mark(s, report["required_success"])
+        )
+        per = "  ".join(f"{n} {v['successes']}/{v['episodes']}" for n, v in s["per_start"].items())
+        print(f"        {per}")
+    print(
+        f"chosen: #{report['chosen']} (the highest lower bound of the 95 % Wilson interval; "
+        f"run it with --policy {args.dir}#{report['chosen']})"
+    )
+    print(f"wrote {path}" + (" (replacing the earlier validation)" if replaces else ""))
+    return 0
+
+
+def _requirement_mark(solution: dict[str, Any], required: float | None) -> str:
+    if required is None:
+        return ""
+    verdict = "meets" if solution["meets_requirement"] else "below"
+    return f"  {verdict} success >= {required * 100:g} %"

@@ -43,10 +43,11 @@ class ProgressDisplay:
         last = ""
         if p.last is not None:
             last = f"  last: {p.last.successes}/{len(p.last.worlds)} ok"
+        feasible = "" if p.feasible is None else f" of {p.feasible} feasible"
         self.progress.update(
             self.task,
             total=p.budget,
             completed=p.done,
             eta=_eta(p.eta_s),
-            info=f"best {best}  front {p.front_size}{last}",
+            info=f"best {best}  front {p.front_size}{feasible}{last}",
         )

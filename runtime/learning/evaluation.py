@@ -98,6 +98,18 @@ class Evaluation:
     def success_rate(self) -> float:
         return self.successes / len(self.worlds) if self.worlds else 0.0
 
+    def violation(self, required: float | None) -> float | None:
+        """How far the success rate falls short of `required` (a fraction; <= 0: met), None
+        without a requirement. A failed evaluation (no usable world) never meets one."""
+        if required is None:
+            return None
+        return 1.0 if self.error else required - self.success_rate
+
+    def feasible(self, required: float | None) -> bool:
+        """Whether the evaluation meets the run's success requirement (always, without one)."""
+        violation = self.violation(required)
+        return violation is None or violation <= 0.0
+
 
 def run_world(problem: Problem, request: Request, w: int) -> WorldOutcome:
     """World `w` (0 <= w < W) of evaluation `request.id`: one episode, never raising."""

@@ -46,6 +46,7 @@ from skilang.runtime.learning.records import (
 )
 from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.learning.summary import (
+    Front,
     best_values,
     front_of,
     hypervolume_curve,
@@ -75,6 +76,8 @@ class Progress:
     elapsed_s: float
     eta_s: float | None
     last: Evaluation | None = None
+    #: evaluations that met the success requirement so far (None: the run has none)
+    feasible: int | None = None
 
 
 @dataclass
@@ -169,6 +172,7 @@ def learn(
                     created=datetime.now(UTC).isoformat(timespec="seconds"),
                     executor=executor or "local",
                     address=address,
+                    require_success=getattr(spec, "require_success", None),
                 )
             except ValidationError as exc:
                 raise LearnError(settings_error("the run's settings", exc)) from exc
@@ -206,7 +210,7 @@ def _start(
     scenario: Scenario = compiled.scenario
     space = SearchSpace(scenario.parameters)
     names = [o.name for o in scenario.objectives]
-    run = RunDirectory(run_path, space, names)
+    run = RunDirectory(run_path, space, names, settings.require_success)
     problem = Problem(
         task=compiled.task,
         tree=compiled.tree,
@@ -291,10 +295,17 @@ class _Loop:
         self._warned: set[str] = set()
         with self._optimizer_step("observe"):
             for ev in self.evaluations:  # the optimiser learns what was done before, in id order
-                self.opt.observe(ev.params, self._losses(ev))
+                self.opt.observe(ev.params, self._losses(ev), self._violation(ev))
 
     def _losses(self, ev: Evaluation) -> list[float] | None:
         return None if ev.error else losses_of(ev, self.objectives)
+
+    def _violation(self, ev: Evaluation) -> float | None:
+        """How far `ev` falls short of the success requirement (<= 0: met; None: none)."""
+        return ev.violation(self.settings.require_success)
+
+    def _front(self) -> Front:
+        return front_of(self.evaluations, self.objectives, required=self.settings.require_success)
 
     @contextlib.contextmanager
     def _optimizer_step(self, what: str) -> Iterator[None]:
@@ -338,7 +349,9 @@ class _Loop:
                 t0 = time.perf_counter()
                 failed: Exception | None = None
                 try:
-                    self.opt.tell(suggestion.key, suggestion.params, self._losses(ev))
+                    self.opt.tell(
+                        suggestion.key, suggestion.params, self._losses(ev), self._violation(ev)
+                    )
                 except Exception as exc:  # recorded first: the evaluation is not lost
                     failed = exc
                 told = time.perf_counter() - t0
@@ -390,7 +403,7 @@ class _Loop:
         self.evaluations.append(ev)
 
     def _report(self, ev: Evaluation) -> None:
-        front = front_of(self.evaluations, self.objectives)
+        front = self._front()
         self._derived(
             "pareto.csv",
             lambda: write_front(
@@ -409,6 +422,7 @@ class _Loop:
                     budget=self.settings.evaluations,
                     best=best_values(self.evaluations, self.objectives),
                     front_size=len(front.evaluations),
+                    feasible=None if front.required is None else front.feasible,
                     elapsed_s=elapsed,
                     eta_s=elapsed / new * left if new else None,
                     last=ev,
@@ -427,13 +441,15 @@ class _Loop:
 
     def _plots(self, front: Any) -> None:
         try:
-            curve = hypervolume_curve(self.evaluations, self.objectives, front.reference)
+            curve = hypervolume_curve(
+                self.evaluations, self.objectives, front.reference, front.required
+            )
             write_plots(self.run_dir.path, self.evaluations, self.objectives, front, curve)
         except Exception as exc:  # a plot is never worth the run
             print(f"warning: plots not written: {exc}", file=sys.stderr)
 
     def _finish(self, sim_wall: float) -> LearnResult:
-        front = front_of(self.evaluations, self.objectives)
+        front = self._front()
         self._plots(front)
         wall = time.perf_counter() - self.started
         timing = {
@@ -453,6 +469,7 @@ class _Loop:
             "episode_s": self.settings.episode_s,
             "workers": self.settings.workers,
             "executor": self.settings.executor,
+            "require_success": self.settings.require_success,
         }
         summary = summary_dict(self.evaluations, self.objectives, front, settings, timing)
         try:

@@ -68,6 +68,8 @@ _SETTINGS_MAX_BYTES = 1 << 20
 #: Per-world contact-force peaks (N, `world:value;...` like `statuses`; `nan`: no episode ran),
 #: after `statuses`. Run directories written before them lack these columns.
 FORCE_COLUMNS = ("max_contact_N", "touchdown_N")
+#: Columns newer than the rest: a file without them was written by an older skilang.
+LATER_COLUMNS = ("feasible", *FORCE_COLUMNS)
 
 
 class RunDirectoryError(ValueError):
@@ -100,6 +102,8 @@ class RunSettings(BaseModel):
     address: StrictStr | None = None
     # evaluations recorded in evaluations.csv so far (raised after each row is durable)
     recorded: Annotated[StrictInt, Field(ge=0)] = 0
+    # the learn block's `require success >= X` (a fraction) the run was started with
+    require_success: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] | None = None
 
     @field_validator("optimizer")
     @classmethod
@@ -229,15 +233,25 @@ def _reason(exc: OSError) -> str:
 
 
 class RunDirectory:
-    def __init__(self, path: Path, space: SearchSpace, objectives: list[str]) -> None:
+    def __init__(
+        self,
+        path: Path,
+        space: SearchSpace,
+        objectives: list[str],
+        required: float | None = None,
+    ) -> None:
+        """`required`: the run's success requirement (a fraction), or None; the `feasible`
+        column is 1 or 0 against it, empty without one."""
         self.path = Path(path)
         self.space = space
         self.objectives = objectives
+        self.required = required
         self.columns = [
             "id",
             *space.names,
             *objectives,
             "success_rate",
+            "feasible",
             "successes",
             "worlds",
             "statuses",
@@ -298,6 +312,7 @@ class RunDirectory:
             *(_one_line(ev.params[n]) for n in self.space.names),
             *(repr(ev.objectives.get(o, float("nan"))) for o in self.objectives),
             f"{ev.success_rate:.6g}",
+            "" if self.required is None else int(ev.feasible(self.required)),
             ev.successes,
             len(ev.worlds),
             ";".join(f"{o.index}:{_one_line(o.status)}" for o in ev.worlds),
@@ -386,11 +401,11 @@ class RunDirectory:
         if not lines:
             return [], *torn
         header = self._fields(lines[0], 1)
-        if header == [c for c in self.columns if c not in FORCE_COLUMNS]:
+        if header == [c for c in self.columns if c not in LATER_COLUMNS]:
             raise RunDirectoryError(
                 f"{path}:1: not this run's columns: written by an older skilang, before the "
-                f"contact-force columns ({', '.join(FORCE_COLUMNS)}); this version cannot "
-                "continue it: start a new run"
+                f"feasibility and contact-force columns ({', '.join(LATER_COLUMNS)}); this "
+                "version cannot continue it: start a new run"
             )
         if header != self.columns:
             raise RunDirectoryError(
@@ -492,6 +507,10 @@ class RunDirectory:
                 setattr(o, column, force)
         if sum(o.success for o in outcomes) != successes or success_rate > 1.0:
             raise bad("successes", "does not match the statuses")
+        feasible = rec["feasible"].strip()
+        if feasible not in ("", "0", "1") or (feasible == "") != (self.required is None):
+            expected = "empty (the run has no requirement)" if self.required is None else "1 or 0"
+            raise bad("feasible", f"expected {expected}")
         ev = Evaluation(
             id=eid,
             params=params,
@@ -501,6 +520,10 @@ class RunDirectory:
             sim_s=number_of("sim_s", low=0.0),
             error=rec["error"],
         )
+        if feasible and int(feasible) != ev.feasible(self.required):
+            raise bad(
+                "feasible", f"does not match the success rate and the requirement {self.required:g}"
+            )
         return ev, number_of("optimizer_s", low=0.0)
 
     @staticmethod

@@ -10,7 +10,7 @@ import csv
 import io
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -36,32 +36,60 @@ def loss_matrix(evaluations: list[Evaluation], objectives: list[Objective]) -> n
     )
 
 
+#: How many of the closest evaluations a run without a feasible one shows.
+CLOSEST = 5
+
+
 @dataclass
 class Front:
-    evaluations: list[Evaluation]  # the non-dominated ones, sorted by the first objective
-    reference: np.ndarray  # losses
+    """The Pareto set of a run's feasible evaluations (all of them without a requirement),
+    sorted by the first objective; its hypervolume against `reference` (losses). `required`:
+    the run's success requirement (a fraction) or None; `feasible`: how many evaluations met
+    it; `closest`: when none did, the evaluations nearest to it (highest success rate first)."""
+
+    evaluations: list[Evaluation]
+    reference: np.ndarray
     hypervolume: float
+    required: float | None = None
+    feasible: int = 0
+    closest: list[Evaluation] = field(default_factory=list)
 
 
 def front_of(
     evaluations: list[Evaluation],
     objectives: list[Objective],
     reference: np.ndarray | None = None,
+    required: float | None = None,
 ) -> Front:
+    """The front of the evaluations that meet `required` (a success fraction; None: all).
+    The default reference comes from every evaluation's losses, feasible or not, so that it
+    does not move when an evaluation becomes the first feasible one."""
     losses = loss_matrix(evaluations, objectives)
     ref = reference_point(losses) if reference is None else reference
-    idx = pareto_indices(losses)
+    ok = [i for i, e in enumerate(evaluations) if e.feasible(required)]
+    idx = [ok[i] for i in pareto_indices(losses[ok])] if ok else []
     members = sorted((evaluations[i] for i in idx), key=lambda e: losses_of(e, objectives)[0])
     hv = hypervolume(losses[idx], ref) if idx else 0.0
-    return Front(members, ref, hv)
+    closest: list[Evaluation] = []
+    if not ok and evaluations:
+        usable = [e for e in evaluations if not e.error]
+        closest = sorted(usable, key=lambda e: (-e.success_rate, e.id))[:CLOSEST]
+    return Front(members, ref, hv, required, len(ok), closest)
 
 
 def hypervolume_curve(
-    evaluations: list[Evaluation], objectives: list[Objective], reference: np.ndarray
+    evaluations: list[Evaluation],
+    objectives: list[Objective],
+    reference: np.ndarray,
+    required: float | None = None,
 ) -> list[float]:
-    """Hypervolume of the front of the first k evaluations, k = 1..n (in id order)."""
+    """Hypervolume of the front of the first k evaluations, k = 1..n (in id order); with a
+    success requirement, of the feasible ones among them (the feasible hypervolume)."""
     ordered = sorted(evaluations, key=lambda e: e.id)
     losses = loss_matrix(ordered, objectives)
+    for row, ev in zip(losses, ordered, strict=True):
+        if not ev.feasible(required):
+            row[:] = np.nan  # never joins the front
     out: list[float] = []
     front = np.empty((0, losses.shape[1]))
     hv = 0.0
@@ -83,9 +111,11 @@ def _clean(x: float) -> float | None:
 
 
 def write_front(path: Path, front: Front, objectives: list[Objective], names: list[str]) -> None:
+    """pareto.csv: the front's members by rank; `feasible` is 1 for each under a requirement
+    (the front holds only feasible evaluations; none when nothing met it), empty without one."""
     buffer = io.StringIO()
     w = csv.writer(buffer)
-    w.writerow(["rank", "id", *names, *(o.name for o in objectives), "success_rate"])
+    w.writerow(["rank", "id", *names, *(o.name for o in objectives), "success_rate", "feasible"])
     for k, ev in enumerate(front.evaluations):
         w.writerow(
             [
@@ -94,6 +124,7 @@ def write_front(path: Path, front: Front, objectives: list[Objective], names: li
                 *(ev.params[n] for n in names),
                 *(repr(ev.objectives[o.name]) for o in objectives),
                 f"{ev.success_rate:.6g}",
+                "" if front.required is None else 1,
             ]
         )
     atomic_write(path / "pareto.csv", buffer.getvalue().encode("utf-8"))
@@ -132,6 +163,12 @@ def summary_dict(
                 "success_rate": e.success_rate,
             }
             for k, e in enumerate(front.evaluations)
+        ],
+        "requirement": None
+        if front.required is None
+        else {"success_at_least": front.required, "feasible_evaluations": front.feasible},
+        "closest": [
+            {"id": e.id, "params": e.params, "success_rate": e.success_rate} for e in front.closest
         ],
         "hypervolume": front.hypervolume,
         "hypervolume_reference_losses": [float(x) for x in front.reference],

@@ -1,5 +1,5 @@
-"""Checks the learn block (settings, optimiser, objectives, fix/free) and applies fix/free to
-the skills' parameters."""
+"""Checks the learn block (settings, optimiser, objectives, requirements, fix/free) and applies
+fix/free to the skills' parameters."""
 
 from __future__ import annotations
 
@@ -102,6 +102,8 @@ def check_learn(
     optimizer = OptimizerSpec(name="default")
     optimizer_seen = False
     objectives: list[Objective] = []
+    # quantity -> where it is required and the fraction (None: the line was wrong)
+    required: dict[str, tuple[str, ast.Requirement, float | None]] = {}
     for block, file in blocks:
         ctx = scope.ctx(file)
         for s in block.settings:
@@ -112,7 +114,8 @@ def check_learn(
                     f"unknown learn setting '{s.key.text}'",
                     file,
                     s.key.span,
-                    f"settings: {', '.join(LEARN_SETTINGS)}, optimizer, objective, fix, free",
+                    f"settings: {', '.join(LEARN_SETTINGS)}, optimizer, objective, fix, free, "
+                    "require",
                 )
                 continue
             if s.key.text in settings:
@@ -151,6 +154,18 @@ def check_learn(
             objective = _objective(scope, ctx, obj)
             if objective is not None:
                 objectives.append(objective)
+        for r in block.requirements:
+            first = required.get(r.quantity.text)
+            if first is not None:
+                scope.bag.error(
+                    "E722",
+                    f"'{r.quantity.text}' is already required",
+                    file,
+                    r.span,
+                    f"first required at {first[0]}:{first[1].span.line}",
+                )
+                continue
+            required[r.quantity.text] = (file, r, _requirement(scope, file, r))
     if not objectives:
         block, file = blocks[0]
         scope.bag.warning(
@@ -165,8 +180,63 @@ def check_learn(
         seed=int(settings.get("seed", defaults.seed)),
         optimizer=optimizer,
         objectives=objectives,
+        require_success=required["success"][2] if "success" in required else None,
     )
     return learning, skills
+
+
+#: The quantities `require` can bound: what the learning loop measures of every evaluation.
+REQUIRABLE = ("success",)
+
+
+def _requirement(scope: Scope, file: str, r: ast.Requirement) -> float | None:
+    """The fraction in (0, 1] that `require QUANTITY >= VALUE [%]` asks for, or None (with
+    the line's errors reported)."""
+    ok = True
+    if r.quantity.text not in REQUIRABLE:
+        scope.bag.error(
+            "E720",
+            f"unknown quantity '{r.quantity.text}' in a requirement",
+            file,
+            r.quantity.span,
+            f"quantities: {', '.join(REQUIRABLE)}",
+        )
+        ok = False
+    if r.op != ">=":
+        scope.bag.error(
+            "E723",
+            f"a requirement is a lower bound written with `>=`, not `{r.op}`",
+            file,
+            r.op_span,
+            "for example `require success >= 90 %`",
+        )
+        ok = False
+    value = r.value
+    written = f"{value.text} %" if r.percent else value.text
+    if value.unit is not None:
+        scope.bag.error(
+            "E721",
+            f"a required rate takes a percentage or a fraction, not a unit ('{value.unit}')",
+            file,
+            value.unit_span or value.span,
+        )
+        return None
+    fraction = value.value / 100.0 if r.percent else value.value
+    if not 0.0 < fraction <= 1.0:
+        hints = (
+            [f"a percentage is written with `%`: `{value.text} %`"]
+            if not r.percent and 1.0 < value.value <= 100.0
+            else []
+        )
+        scope.bag.error(
+            "E721",
+            f"a required rate must be in (0, 100] % (a fraction in (0, 1]), got {written}",
+            file,
+            value.span,
+            *hints,
+        )
+        return None
+    return fraction if ok else None
 
 
 def _objective(scope: Scope, ctx: Ctx, obj: ast.ObjectiveDecl) -> Objective | None:

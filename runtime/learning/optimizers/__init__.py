@@ -16,6 +16,7 @@ from skilang.runtime.learning.optimizers.base import (
     Optimizer,
     OptimizerError,
     Suggestion,
+    Violation,
 )
 from skilang.runtime.learning.space import SearchSpace
 
@@ -115,6 +116,7 @@ __all__ = [
     "Optimizer",
     "OptimizerError",
     "Suggestion",
+    "Violation",
     "check_options",
     "make_optimizer",
     "resolve",

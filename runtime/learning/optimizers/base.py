@@ -1,9 +1,14 @@
 """The optimiser interface: ask for parameter sets, tell their losses (all minimised).
 
 `ask(n)` returns up to n `Suggestion`s (fewer, even none, when the back end waits for results
-it needs first, as HyperMapper's synchronous batches do); `tell(key, params, losses)` reports
-one, `losses=None` for a failed evaluation; `observe(params, losses)` feeds an earlier result
-before the first ask (resuming a run), in the order the run recorded them. Every back end draws
+it needs first, as HyperMapper's synchronous batches do); `tell(key, params, losses, violation)`
+reports one, `losses=None` for a failed evaluation; `observe(params, losses, violation)` feeds an
+earlier result before the first ask (resuming a run), in the order the run recorded them.
+
+The constraint: `violation` is how far a result misses the task's requirement (the learning
+loop passes `required - success_rate`, a fraction), <= 0 meaning feasible; None when the task
+has no requirement. Back ends that can model a constraint use it (optuna's samplers, HyperMapper's
+feasibility classifier); random search ignores it. Every back end draws
 its first `initial_samples` suggestions from the parameters' priors (uniform where none is
 declared): the initial design, the one way declared priors reach all of them.
 
@@ -22,6 +27,7 @@ another way of suggesting.
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +46,18 @@ class Suggestion:
 
 
 Losses = list[float] | None
+#: How far a result misses the requirement (<= 0: feasible); None: the task has none.
+Violation = float | None
+
+
+def _checked(violation: Violation) -> Violation:
+    """A finite float or None: NaN would make every back end's feasibility test false."""
+    if violation is None:
+        return None
+    value = float(violation)
+    if not math.isfinite(value):
+        raise ValueError(f"a constraint violation must be finite, got {violation!r}")
+    return value
 
 
 def derived_seed(seed: int, *stream: int) -> int:
@@ -61,7 +79,7 @@ class Optimizer(abc.ABC):
         self.seed = seed
         self.initial_samples = max(0, initial_samples)
         self.asked = 0  # suggestions handed out, observed ones included
-        self.history: list[tuple[Params, Losses]] = []
+        self.history: list[tuple[Params, Losses, Violation]] = []  # told and observed
         self._design_left = list(range(self.initial_samples))  # neither handed out nor observed
         self._design: dict[tuple[Value, ...], list[int]] | None = None  # key -> indices
 
@@ -69,9 +87,15 @@ class Optimizer(abc.ABC):
         """Suggestion `index` of the initial design, reproducible from the seed."""
         return self.space.sample_prior(np.random.default_rng([self.seed, index, 1]))
 
-    def observe(self, params: Params, losses: Losses) -> None:
+    @property
+    def constrained(self) -> bool:
+        """Whether any result so far came with a violation (the task has a requirement)."""
+        return any(v is not None for _, _, v in self.history)
+
+    def observe(self, params: Params, losses: Losses, violation: Violation = None) -> None:
         """An earlier result (resume): a design point is marked done, the back end learns it."""
-        self.history.append((params, losses))
+        violation = _checked(violation)
+        self.history.append((params, losses, violation))
         self.asked += 1
         if self._design is None:
             self._design = {}
@@ -81,7 +105,7 @@ class Optimizer(abc.ABC):
         index = same.pop(0) if same else None
         if index is not None:
             self._design_left.remove(index)
-        self._observe(params, losses, index)
+        self._observe(params, losses, index, violation)
 
     def ask(self, n: int) -> list[Suggestion]:
         out: list[Suggestion] = []
@@ -96,9 +120,10 @@ class Optimizer(abc.ABC):
         self.asked += 1
         return s
 
-    def tell(self, key: int, params: Params, losses: Losses) -> None:
-        self.history.append((params, losses))
-        self._tell(key, params, losses)
+    def tell(self, key: int, params: Params, losses: Losses, violation: Violation = None) -> None:
+        violation = _checked(violation)
+        self.history.append((params, losses, violation))
+        self._tell(key, params, losses, violation)
 
     def close(self) -> None:  # noqa: B027  # most back ends hold nothing
         """Release processes or files the back end holds."""
@@ -111,9 +136,13 @@ class Optimizer(abc.ABC):
     @abc.abstractmethod
     def _ask(self, n: int) -> list[Suggestion]: ...
 
-    def _tell(self, key: int, params: Params, losses: Losses) -> None:  # noqa: B027
+    def _tell(  # noqa: B027
+        self, key: int, params: Params, losses: Losses, violation: Violation
+    ) -> None:
         """Back ends that learn from results override this."""
 
-    def _observe(self, params: Params, losses: Losses, design: int | None) -> None:  # noqa: B027
+    def _observe(  # noqa: B027
+        self, params: Params, losses: Losses, design: int | None, violation: Violation
+    ) -> None:
         """Back ends that learn from results override this (`design`: the design index the
         result is, or None)."""

@@ -20,6 +20,16 @@
   told as the worst loss seen so far. A child that cannot start or dies raises
   `OptimizerError` with the last line of its log and where the log is: never a fallback.
 - Resuming: a fresh child starts from every result so far as its resume data.
+- The constraint: with a requirement (results told with a violation) the scenario declares
+  HyperMapper's feasibility output (`feasible_output`, the column `feasible`: violation <= 0)
+  with its feasibility classifier, which weighs the acquisition by the predicted probability of
+  being feasible. HyperMapper samples at random (its design of experiment goes on) while its
+  data are all feasible or all infeasible, as the classifier needs both; so the output is
+  declared only once the results contain both, the child being restarted from every result at
+  the end of the batch that first makes them so (a child started from results, fresh or
+  resumed, suggests the same: see Reproducible). Before that, and without a requirement, no
+  feasibility output: HyperMapper optimises the objectives alone. A result without a
+  violation counts as feasible, a failed evaluation as told (its violation).
 """
 
 from __future__ import annotations
@@ -42,6 +52,7 @@ from skilang.runtime.learning.optimizers.base import (
     Optimizer,
     OptimizerError,
     Suggestion,
+    Violation,
 )
 from skilang.runtime.learning.space import Params, SearchSpace
 
@@ -109,18 +120,35 @@ class HyperMapperOptimizer(Optimizer):
         self._objectives = [f"loss{j}" for j in range(n_objectives)]
         self._proc: subprocess.Popen[str] | None = None
         self._batch: list[tuple[int, Params]] = []  # (position, point) not yet handed out
-        self._slots: list[Losses | str] = []  # the batch's results by position ("": not yet)
+        # the batch's results (losses, violation) by position ("": not yet)
+        self._slots: list[tuple[Losses, Violation] | str] = []
         self._slot_of: dict[int, int] = {}  # key -> position in the batch
         self._next_key = 0
         # every result by its key (observed ones first): HyperMapper sees them in this order,
         # the order they were handed out in, whatever order they completed in
-        self._results: dict[int, tuple[Params, Losses]] = {}
+        self._results: dict[int, tuple[Params, Losses, Violation]] = {}
+        self._feasibility = False  # whether the child's scenario has the feasibility output
         self._child_results = 0  # how many results the child has
-        self._leftover: list[tuple[int, tuple[Params, Losses]]] = []  # see _start
+        self._leftover: list[tuple[int, tuple[Params, Losses, Violation]]] = []  # see _start
         self._restarted = False
 
     # ---- child process ------------------------------------------------------------------
+    def _first(self, done: int) -> list[tuple[Params, Losses, Violation]]:
+        """The first `done` results in key order (the order HyperMapper sees them in)."""
+        return [result for _, result in sorted(self._results.items())[:done]]
+
+    @staticmethod
+    def _feasible(violation: Violation) -> bool:
+        return violation is None or violation <= 0.0
+
+    def _needs_feasibility(self, results: list[tuple[Params, Losses, Violation]]) -> bool:
+        """Whether a child started from `results` gets the feasibility output: the task has a
+        requirement and they hold a feasible and an infeasible result (see the module)."""
+        flags = {self._feasible(v) for _, _, v in results}
+        return any(v is not None for _, _, v in results) and flags == {True, False}
+
     def _config(self, done: int) -> Path:
+        self._feasibility = self._needs_feasibility(self._first(done))
         params: dict[str, Any] = {}
         for p in self.space.parameters:
             name = self._names[p.name]
@@ -152,13 +180,22 @@ class HyperMapperOptimizer(Optimizer):
             "number_of_cpus": 1,
             "input_parameters": params,
         }
+        if self._feasibility:
+            config["feasible_output"] = {
+                "name": hypermapper_child.FEASIBLE,
+                "true_value": "True",
+                "false_value": "False",
+                "enable_feasible_predictor": True,
+            }
         path = self.workdir / "scenario.json"
         path.write_text(json.dumps(config, indent=2))
         return path
 
     def _worst(self) -> list[float]:
         """Per objective the worst finite loss so far: what a failed evaluation is told as."""
-        finite = [loss for _, loss in self.history if loss is not None and all(np.isfinite(loss))]
+        finite = [
+            loss for _, loss, _ in self.history if loss is not None and all(np.isfinite(loss))
+        ]
         if not finite:
             return [0.0] * self.n_objectives
         return [max(row[j] for row in finite) for j in range(self.n_objectives)]
@@ -171,10 +208,12 @@ class HyperMapperOptimizer(Optimizer):
         worst = self._worst()
         with path.open("w", newline="") as f:
             w = csv.writer(f)
-            w.writerow([*self._names.values(), *self._objectives, "Timestamp"])
-            for i, (_, (params, losses)) in enumerate(sorted(self._results.items())[:done]):
+            feasible = [hypermapper_child.FEASIBLE] if self._feasibility else []
+            w.writerow([*self._names.values(), *self._objectives, *feasible, "Timestamp"])
+            for i, (params, losses, violation) in enumerate(self._first(done)):
                 row = _jittered(i, self._seen(losses, worst))
-                w.writerow([*(params[n] for n in self._names), *row, i])
+                flag = [str(self._feasible(violation))] if self._feasibility else []
+                w.writerow([*(params[n] for n in self._names), *row, *flag, i])
 
     def _start(self) -> None:
         """A child from the results so far. A resumed run whose last batch was cut short (its
@@ -250,7 +289,7 @@ class HyperMapperOptimizer(Optimizer):
 
     def _prefill(self) -> None:
         """The recorded results of a cut batch (see _start) told for the points they are."""
-        left = {self.space.key(params): losses for _, (params, losses) in self._leftover}
+        left = {self.space.key(p): (losses, v) for _, (p, losses, v) in self._leftover}
         kept: list[tuple[int, Params]] = []
         for position, params in self._batch:
             key = self.space.key(params)
@@ -288,28 +327,36 @@ class HyperMapperOptimizer(Optimizer):
             out.append(s)
         return out
 
-    def _observe(self, params: Params, losses: Losses, design: int | None) -> None:
-        self._results[self._next_key] = (params, losses)
+    def _observe(
+        self, params: Params, losses: Losses, design: int | None, violation: Violation
+    ) -> None:
+        self._results[self._next_key] = (params, losses, violation)
         self._next_key += 1
 
-    def _tell(self, key: int, params: Params, losses: Losses) -> None:
-        self._results[key] = (params, losses)
+    def _tell(self, key: int, params: Params, losses: Losses, violation: Violation) -> None:
+        self._results[key] = (params, losses, violation)
         if key not in self._slot_of:
             return  # an initial-design point: it reaches HyperMapper as resume data
-        self._slots[self._slot_of.pop(key)] = losses
-        if self._batch or any(v == "" for v in self._slots):
+        self._slots[self._slot_of.pop(key)] = (losses, violation)
+        if self._batch or any(isinstance(v, str) for v in self._slots):
+            return
+        slots = [slot for slot in self._slots if not isinstance(slot, str)]
+        self._slots = []
+        if not self._feasibility and self._needs_feasibility(list(self._results.values())):
+            self._stop()  # the next ask starts a child with the feasibility output (see module)
             return
         worst = self._worst()
         first = self._child_results
-        self._child_results += len(self._slots)
-        rows = [  # in the batch's order, not the order the results came back in
-            _jittered(first + k, self._seen(None if isinstance(loss, str) else loss, worst))
-            for k, loss in enumerate(self._slots)
-        ]
-        self._slots = []
+        self._child_results += len(slots)
+        message = {  # in the batch's order, not the order the results came back in
+            "losses": [
+                _jittered(first + k, self._seen(loss, worst)) for k, (loss, _) in enumerate(slots)
+            ],
+            "feasible": [self._feasible(v) for _, v in slots] if self._feasibility else None,
+        }
         try:
             assert self._proc is not None and self._proc.stdin is not None
-            self._proc.stdin.write(json.dumps(rows) + "\n")
+            self._proc.stdin.write(json.dumps(message) + "\n")
             self._proc.stdin.flush()
         except OSError:
             raise self._failed("stopped") from None

@@ -7,7 +7,9 @@ Isolation: HyperMapper replaces `sys.stdout` for good, prints every iteration, a
 directory to `$HYPERMAPPER_HOME` when that is set; here it owns a process whose output goes to
 the LOG file and whose working directory is WORKDIR. The protocol runs over the process's
 original stdin and stdout, one JSON document per line: the child writes `{"ask": [configs]}`
-for each batch and reads the batch's losses back as a list of lists; `{"done": true}` ends it.
+for each batch and reads the batch's results back as `{"losses": [[loss, ...], ...],
+"feasible": [bool, ...] or null}` (the flags when the scenario declares the feasibility output
+FEASIBLE, null otherwise); `{"done": true}` ends it.
 
 Reproducibility: `random` and `numpy.random` (all the randomness HyperMapper and GPy draw)
 are seeded from (SEED, n) whenever the child has n results: at the start (DONE, the results of
@@ -28,6 +30,9 @@ from typing import Any, TextIO
 import numpy as np
 from skilang.runtime.learning.optimizers.base import derived_seed
 from skilang.runtime.lifetime import die_with_parent
+
+#: The name of HyperMapper's feasibility output (`feasible_output`) in the scenario and data.
+FEASIBLE = "feasible"
 
 
 def reseed(seed: int, results: int) -> None:
@@ -70,7 +75,9 @@ def main(config_path: str, log_path: str, workdir: str, seed: int, done: int) ->
     _compat(models)
 
     with open(config_path) as f:
-        names: list[str] = json.load(f)["optimization_objectives"]
+        config = json.load(f)
+    names: list[str] = config["optimization_objectives"]
+    constrained = "feasible_output" in config
 
     def black_box(configs: dict[str, Any]) -> dict[str, Any]:
         nonlocal results
@@ -82,10 +89,15 @@ def main(config_path: str, log_path: str, workdir: str, seed: int, done: int) ->
         line = proto_in.readline()
         if not line:
             raise SystemExit(0)  # the parent went away
-        losses: list[list[float]] = json.loads(line)
+        message = json.loads(line)
+        losses: list[list[float]] = message["losses"]
         results += len(losses)
         reseed(seed, results)
-        out = {name: [row[j] for row in losses] for j, name in enumerate(names)}
+        out: dict[str, list[Any]] = {
+            name: [row[j] for row in losses] for j, name in enumerate(names)
+        }
+        if constrained:
+            out[FEASIBLE] = [bool(flag) for flag in message["feasible"]]
         return {k: v[0] for k, v in out.items()} if single else out
 
     optimizer.optimize(config_path, black_box)

@@ -5,6 +5,14 @@ optional `torch` package) or `nsga2`. The prior initial design is enqueued as fi
 the sampler's own random start-up is set to the same size, so its model starts right after.
 Resumed results are added as completed (or failed) trials.
 
+The constraint: a result's violation is stored on its trial as the constraint `success`
+(`Trial.set_constraint`; `create_trial(constraints=...)` for resumed results), which every one
+of these samplers reads from the trials: TPE ranks infeasible trials below feasible ones (c-TPE),
+NSGA-II uses constrained domination, GPSampler a constrained hypervolume improvement. That
+is Optuna 5's documented way (the samplers' `constraints_func` is deprecated since 5.0): as the
+value lives on the trial, not in a sampler, the fresh sampler of each trial (below) sees it.
+A failed evaluation carries no constraint (Optuna ignores constraints of failed trials).
+
 Reproducible and resumable: trial k is sampled by a fresh sampler seeded from (seed, k), so
 what a sampler suggests is a function of the seed, the trial's number and the trials finished
 before it, not of how much randomness earlier trials drew: a resumed study, rebuilt from the
@@ -28,11 +36,15 @@ from skilang.runtime.learning.optimizers.base import (
     Optimizer,
     OptimizerError,
     Suggestion,
+    Violation,
     derived_seed,
 )
 from skilang.runtime.learning.space import Params, SearchSpace
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+#: The name of the one constraint, the success requirement, on Optuna's trials.
+CONSTRAINT = "success"
 
 
 def _distributions(space: SearchSpace) -> dict[str, BaseDistribution]:
@@ -111,14 +123,18 @@ class OptunaOptimizer(Optimizer):
             self.asked += 1
         return out
 
-    def _tell(self, key: int, params: Params, losses: Losses) -> None:
+    def _tell(self, key: int, params: Params, losses: Losses, violation: Violation) -> None:
         trial = self._trials.pop(key)
         if losses is None or not all(math.isfinite(v) for v in losses):
             self.study.tell(trial, state=optuna.trial.TrialState.FAIL)
-        else:
-            self.study.tell(trial, list(losses))
+            return
+        if violation is not None:
+            trial.set_constraint(CONSTRAINT, violation)
+        self.study.tell(trial, list(losses))
 
-    def _observe(self, params: Params, losses: Losses, design: int | None) -> None:
+    def _observe(
+        self, params: Params, losses: Losses, design: int | None, violation: Violation
+    ) -> None:
         ok = losses is not None and all(math.isfinite(v) for v in losses)
         self.study.add_trial(
             optuna.trial.create_trial(
@@ -126,5 +142,6 @@ class OptunaOptimizer(Optimizer):
                 distributions=self.distributions,
                 values=list(losses) if ok and losses is not None else None,
                 state=optuna.trial.TrialState.COMPLETE if ok else optuna.trial.TrialState.FAIL,
+                constraints={CONSTRAINT: violation} if ok and violation is not None else None,
             )
         )

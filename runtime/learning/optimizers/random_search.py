@@ -1,9 +1,13 @@
-"""`random`: uniform sampling of the ranges, the baseline (after the prior initial design)."""
+"""`random`: uniform sampling of the ranges, the baseline (after the prior initial design).
+
+It learns nothing from results, the constraint (a result's `violation`) included: its draws
+are the same with or without a requirement, which makes it the baseline a constrained back end
+is measured against."""
 
 from __future__ import annotations
 
 import numpy as np
-from skilang.runtime.learning.optimizers.base import Losses, Optimizer, Suggestion
+from skilang.runtime.learning.optimizers.base import Losses, Optimizer, Suggestion, Violation
 from skilang.runtime.learning.space import Params, SearchSpace, Value
 
 #: How far past the observed results a resumed run looks for the index of an observed draw:
@@ -30,7 +34,9 @@ class RandomOptimizer(Optimizer):
     def _draw(self, index: int) -> Params:
         return self.space.sample_uniform(np.random.default_rng([self.seed, index, 2]))
 
-    def _observe(self, params: Params, losses: Losses, design: int | None) -> None:
+    def _observe(
+        self, params: Params, losses: Losses, design: int | None, violation: Violation
+    ) -> None:
         if design is not None:
             return
         key = self.space.key(params)

@@ -1,0 +1,391 @@
+"""`skilang validate`: a run's front solutions re-evaluated on fresh worlds, with intervals.
+
+A learning evaluation's success rate comes from a few randomised worlds, and the front is
+selected on those very numbers: the best-looking solutions are partly the luckiest. Validation
+runs the front's solutions (pareto.csv, in rank order; `top` the first K ranks) again through
+`skilang evaluate`'s machinery (assessment.assess), on worlds the run never drew: the worlds
+of a seed other than the run's (by default `derived_seed(run seed)`), `worlds` of them from
+every start configuration of the chosen start set, the same worlds for every solution (a paired
+comparison). Each solution gets its success rate with a 95 % Wilson score interval, its mean
+objectives and per-start figures.
+
+The report is stored as `validation-<starts>.json` in the run directory (atomically:
+records.atomic_write); a later validation on the same start set replaces it. Nothing the
+learner writes is touched: the episodes' native output goes to `validation-workers.log`, not
+the run's `workers.log`. `skilang pareto` shows the validated rates of the solutions still on
+the front (matched by evaluation id, so a front that grew since keeps them), and `chosen` is
+the pick rule the experiment script uses.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from skilang.runtime.learning.assessment import (
+    SummaryError,
+    assess,
+    policy_sets,
+    read_summary,
+)
+from skilang.runtime.learning.records import (
+    RunDirectory,
+    RunDirectoryError,
+    RunSettings,
+    atomic_write,
+)
+from skilang.runtime.runner import RunError
+from skilang.runtime.world import StartSet
+
+from skilang.compiler import CompileResult, compile_file
+from skilang.diagnostics import printable, render_text
+
+#: The 97.5 % quantile of the standard normal: the z of a two-sided 95 % interval.
+Z95 = 1.959963984540054
+#: Added to a run's seed (mod 2^32) for the default validation seed: never the run's own, and
+#: far from the small seeds runs and evaluations are usually given (0, 1, 1000, ...).
+SEED_OFFSET = 0x9E3779B9
+#: What `validation-<starts>.json` holds; raised when its layout changes.
+FORMAT = 1
+LOG = "validation-workers.log"
+_MAX_BYTES = 64 << 20
+
+
+class ValidateError(ValueError):
+    """A run that cannot be validated (or a validation file that cannot be read): one line
+    naming the file and what to do."""
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion (`successes` of `n` trials), with
+    the normal quantile `z` (95 %: Z95):
+
+        centre = (p + z^2 / 2n) / (1 + z^2 / n)
+        half   = z / (1 + z^2 / n) * sqrt(p (1 - p) / n + z^2 / 4n^2)
+
+    with p = successes / n. Unlike the normal (Wald) interval it stays inside [0, 1] and does
+    not collapse to a point at 0 or n successes, which is where a robot skill's rates sit."""
+    if n <= 0 or not 0 <= successes <= n:
+        raise ValueError(f"need 0 <= successes <= n and n >= 1, got {successes} of {n}")
+    p = successes / n
+    z2 = z * z
+    denominator = 1.0 + z2 / n
+    centre = (p + z2 / (2 * n)) / denominator
+    half = z / denominator * math.sqrt(p * (1.0 - p) / n + z2 / (4 * n * n))
+    # exact at the ends: 0 successes has lower bound 0, n successes upper bound 1
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == n else min(1.0, centre + half)
+    return low, high
+
+
+def derived_seed(run_seed: int) -> int:
+    """The default validation seed of a run seeded `run_seed` (never equal to it)."""
+    return (run_seed + SEED_OFFSET) % 2**32
+
+
+def path_of(folder: Path, starts: StartSet) -> Path:
+    return Path(folder) / f"validation-{starts}.json"
+
+
+def front_ids(folder: Path) -> list[int]:
+    """The evaluation ids of pareto.csv's rows, by rank (rank k on row k, checked)."""
+    path = Path(folder) / "pareto.csv"
+    where = printable(str(path))
+    if not path.is_file():
+        what = "no such file" if not path.exists() else "not a regular file"
+        raise ValidateError(f"{where}: {what} (is {printable(str(folder))} a learning run?)")
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            rows = list(csv.DictReader(f))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise ValidateError(f"{where}: cannot be read ({exc})") from None
+    ids: list[int] = []
+    for k, row in enumerate(rows):
+        rank, eid = (row.get("rank") or "").strip(), (row.get("id") or "").strip()
+        if not (rank.isascii() and rank.isdigit() and eid.isascii() and eid.isdigit()):
+            raise ValidateError(f"{where}:{k + 2}: expected whole numbers in 'rank' and 'id'")
+        if int(rank) != k:
+            raise ValidateError(f"{where}:{k + 2}: rank {rank}, expected {k}")
+        ids.append(int(eid))
+    return ids
+
+
+def _compiled(settings: RunSettings, folder: Path, task_file: str | None) -> CompileResult:
+    given = task_file is not None
+    path = task_file if task_file is not None else settings.task_file
+    shown = printable(path)
+    if not Path(path).is_file():
+        if given:
+            raise ValidateError(f"--task {shown}: no such file")
+        raise ValidateError(
+            f"{printable(str(Path(folder) / 'run.json'))}: the run's task file {shown} no longer "
+            "exists (moved or deleted?): give its new place with --task FILE"
+        )
+    compiled = compile_file(path)
+    if not compiled.ok or compiled.scenario is None or compiled.task is None:
+        first = next((d for d in compiled.diagnostics if d.severity == "error"), None)
+        line = render_text(first, compiled.sources).splitlines()[0] if first else shown
+        raise ValidateError(f"the run's task does not compile: {line}")
+    return compiled
+
+
+def _check_same_task(
+    compiled: CompileResult, where: str, summary: dict[str, Any], sets: list[Any]
+) -> None:
+    """The run's parameters and objectives are the task's (`where`): a solution runs as
+    learned."""
+    assert compiled.scenario is not None
+    have = {p.name for p in compiled.scenario.parameters}
+    learned = set().union(*(set(s.params) for s in sets))
+    if learned != have:
+        raise ValidateError(
+            f"the run learned {', '.join(sorted(learned)) or 'nothing'}, but {where} has "
+            f"{', '.join(sorted(have)) or 'no learnable parameter'}: the task changed since "
+            "the run (or --task names another)"
+        )
+    ran = [o["name"] for o in summary["objectives"]]
+    declared = [o.name for o in compiled.scenario.objectives]
+    if ran != declared:
+        raise ValidateError(
+            f"the run's objectives are {', '.join(ran)}, but {where} declares "
+            f"{', '.join(declared)}: the task changed since the run"
+        )
+
+
+def validate(
+    folder: Path,
+    *,
+    top: int | None = None,
+    worlds: int = 10,
+    starts: StartSet = "known",
+    workers: int | None = None,
+    seed: int | None = None,
+    task_file: str | None = None,
+) -> dict[str, Any]:
+    """The validation report of the run in `folder` (not yet written: `write_validation`):
+    its first `top` front solutions (all: None), `worlds` fresh worlds from every start of
+    `starts`, seeded `seed` (None: derived_seed of the run's). `task_file` replaces the run's
+    (a task file that moved). Raises ValidateError for a run that cannot be validated."""
+    folder = Path(folder)
+    if top is not None and top < 1:
+        raise ValidateError(f"--top {top}: validate at least one solution (K >= 1)")
+    try:
+        settings = RunDirectory.read_settings(folder)
+        summary = read_summary(folder)
+    except (RunDirectoryError, SummaryError) as exc:
+        raise ValidateError(str(exc)) from None
+    ids = front_ids(folder)
+    if [item["id"] for item in summary["front"]] != ids:
+        raise ValidateError(
+            f"{printable(str(folder))}: pareto.csv and summary.json list different fronts (a "
+            "run still learning rewrote one of them: try again; else --resume the run to "
+            "rebuild them)"
+        )
+    if not ids:
+        raise ValidateError(
+            f"{printable(str(folder / 'pareto.csv'))}: the Pareto front is empty (no "
+            "evaluation met the task's requirement?): nothing to validate"
+        )
+    if seed is not None and seed == settings.seed:
+        raise ValidateError(
+            f"--seed {seed} is the run's own seed: its worlds are the ones it learned on; give "
+            "another (default: one derived from it)"
+        )
+    compiled = _compiled(settings, folder, task_file)
+    assert compiled.scenario is not None and compiled.task is not None
+    try:
+        sets = policy_sets(f"{folder}#all")
+    except ValueError as exc:
+        raise ValidateError(str(exc)) from None
+    _check_same_task(compiled, printable(task_file or settings.task_file), summary, sets)
+    chosen_sets = sets[:top] if top is not None else sets
+    used_seed = derived_seed(settings.seed) if seed is None else seed
+    t0 = time.perf_counter()
+    try:
+        report = assess(
+            compiled,
+            chosen_sets,
+            starts=starts,
+            episodes=worlds,
+            seed=used_seed,
+            workers=workers,
+            episode_s=settings.episode_s,
+            log=folder / LOG,
+        )
+    except (OSError, ValueError, KeyError, RuntimeError, RunError) as exc:
+        raise ValidateError(str(exc)) from None
+    wall = time.perf_counter() - t0
+    required = settings.require_success  # as the run was started (run.json)
+    solutions = [_solution(s, required) for s in report["sets"]]
+    document: dict[str, Any] = {
+        "format": FORMAT,
+        "run": str(folder),
+        "task": report["task"],
+        "task_file": str(Path(task_file or settings.task_file).resolve()),
+        "starts": starts,
+        "start_names": report["start_names"],
+        "worlds_per_start": worlds,
+        "episodes_per_solution": worlds * len(report["start_names"]),
+        "seed": used_seed,
+        "seed_source": (
+            f"derived from the run's seed {settings.seed}: ({settings.seed} + {SEED_OFFSET:#x}) "
+            "mod 2^32"
+            if seed is None
+            else "given with --seed"
+        ),
+        "run_seed": settings.seed,
+        "episode_s": report["episode_s"],
+        "interval": "95 % Wilson score interval",
+        "z": Z95,
+        "objectives": summary["objectives"],
+        "required_success": required,
+        "front_evaluations": summary["evaluations"],
+        "front_size": len(ids),
+        "validated": len(solutions),
+        "solutions": solutions,
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        "wall_s": round(wall, 3),
+    }
+    document["chosen"] = chosen(document)["rank"]
+    return document
+
+
+def _finite(x: Any) -> Any:
+    return x if not isinstance(x, float) or math.isfinite(x) else None
+
+
+def _solution(s: dict[str, Any], required: float | None) -> dict[str, Any]:
+    source = s["source"]
+    per_start = {
+        name: {
+            "successes": v["successes"],
+            "episodes": v["episodes"],
+            "success_rate": v["success_rate"],
+            "interval": list(wilson_interval(v["successes"], v["episodes"])),
+            "objectives": {k: _finite(x) for k, x in v["objectives"].items()},
+            "statuses": v["statuses"],
+        }
+        for name, v in s["per_start"].items()
+    }
+    return {
+        "rank": source["rank"],
+        "id": source["evaluation"],
+        "label": s["label"],
+        "params": s["params"],
+        "learning": {
+            "success_rate": source["learning_success_rate"],
+            "objectives": source["learning_objectives"],
+        },
+        "successes": s["successes"],
+        "episodes": s["episodes"],
+        "success_rate": s["success_rate"],
+        "interval": list(wilson_interval(s["successes"], s["episodes"])),
+        "meets_requirement": None if required is None else s["success_rate"] >= required,
+        "objectives": {k: _finite(x) for k, x in s["objectives"].items()},
+        "per_start": per_start,
+    }
+
+
+def chosen(validation: dict[str, Any]) -> dict[str, Any]:
+    """The solution an operator who trusts the evidence picks: the highest lower bound of the
+    95 % Wilson interval (success that is likely, not lucky), ties broken by the validated
+    mean of the first objective in its direction (a missing value last), then by rank."""
+    first = validation["objectives"][0]
+    sign = 1.0 if first["direction"] == "maximize" else -1.0
+
+    def key(s: dict[str, Any]) -> tuple[float, float, int]:
+        value = s["objectives"].get(first["name"])
+        return (s["interval"][0], -math.inf if value is None else sign * value, -s["rank"])
+
+    return max(validation["solutions"], key=key)
+
+
+def write_validation(folder: Path, document: dict[str, Any]) -> Path:
+    """`validation-<starts>.json` in `folder`, replaced all at once (OSError on failure)."""
+    path = path_of(folder, document["starts"])
+    data = json.dumps(document, indent=2, allow_nan=False) + "\n"
+    atomic_write(path, data.encode("utf-8"))
+    return path
+
+
+def read_validation(folder: Path, starts: StartSet) -> dict[str, Any] | None:
+    """The stored validation of `folder` on `starts`, or None where there is none. Raises
+    ValidateError for a file that is not a validation this version wrote."""
+    path = path_of(folder, starts)
+    where = printable(str(path))
+    if not path.exists():
+        return None
+    try:
+        if not path.is_file():
+            raise ValidateError(f"{where}: not a regular file")
+        if path.stat().st_size > _MAX_BYTES:
+            raise ValidateError(f"{where}: larger than {_MAX_BYTES >> 20} MiB")
+        document = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        if isinstance(exc, ValidateError):
+            raise
+        raise ValidateError(f"{where}: cannot be read ({exc})") from None
+    if not isinstance(document, dict) or document.get("format") != FORMAT:
+        raise ValidateError(f"{where}: not a validation of this skilang (format {FORMAT})")
+    try:
+        for s in document["solutions"]:
+            int(s["id"]), int(s["successes"]), int(s["episodes"])
+            if len([float(x) for x in s["interval"]]) != 2:
+                raise ValueError
+    except (KeyError, TypeError, ValueError):
+        raise ValidateError(f"{where}: a solution lacks its id, counts or interval") from None
+    return document
+
+
+def by_evaluation(document: dict[str, Any]) -> dict[int, dict[str, Any]]:
+    """A validation's solutions by evaluation id (what stays true when the front grows)."""
+    return {int(s["id"]): s for s in document["solutions"]}
+
+
+def percent_interval(s: dict[str, Any]) -> str:
+    """`90 % [60-98] of 10`: a validated rate, its interval and the episodes behind it."""
+    low, high = s["interval"]
+    return f"{s['success_rate'] * 100:.0f} % [{low * 100:.0f}-{high * 100:.0f}] of {s['episodes']}"
+
+
+def front_validations(
+    folder: Path, front: list[dict[str, Any]]
+) -> tuple[list[dict[str, Any]], list[str]]:
+    """The stored validations of the run in `folder` (known, unknown, all: those that exist)
+    as they bear on `front` (summary.json's): each `{starts, file, seed, worlds_per_start,
+    solutions: {evaluation id: validated solution}}`, only the ids still on the front; and
+    warnings (a file that cannot be read, a validation of none of today's front)."""
+    out: list[dict[str, Any]] = []
+    warnings: list[str] = []
+    ids = {int(item["id"]) for item in front}
+    every: tuple[StartSet, ...] = ("known", "unknown", "all")
+    for starts in every:
+        try:
+            document = read_validation(folder, starts)
+        except ValidateError as exc:
+            warnings.append(f"{exc} (ignored)")
+            continue
+        if document is None:
+            continue
+        solutions = {k: s for k, s in by_evaluation(document).items() if k in ids}
+        path = printable(str(path_of(folder, starts)))
+        if not solutions:
+            warnings.append(
+                f"{path}: none of its solutions is on the front any more: validate again"
+            )
+            continue
+        out.append(
+            {
+                "starts": starts,
+                "file": path,
+                "seed": document.get("seed"),
+                "worlds_per_start": document.get("worlds_per_start"),
+                "solutions": solutions,
+            }
+        )
+    return out, warnings
