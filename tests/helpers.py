@@ -40,13 +40,26 @@ def rows(run: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
-def kill_and_resume(out: Path, budget: int, *options: str) -> list[dict[str, str]]:
+def peg_without_requirement(folder: Path) -> Path:
+    """tasks/peg_in_hole.sk without its `require success` line, in `folder`: the tests' short
+    episodes never insert, so under the requirement their fronts would be empty."""
+    text = (ROOT / "tasks" / "peg_in_hole.sk").read_text()
+    kept = [line for line in text.splitlines() if not line.strip().startswith("require ")]
+    assert len(kept) == len(text.splitlines()) - 1
+    path = Path(folder) / "peg.sk"
+    path.write_text("\n".join(kept) + "\n")
+    return path
+
+
+def kill_and_resume(
+    out: Path, budget: int, *options: str, task: str = "tasks/peg_in_hole.sk"
+) -> list[dict[str, str]]:
     """Starts a real peg learning run (random search, 2 worlds of 6 s) with `options`, kills
     its whole process group (kill -9) once 3 evaluations are recorded, resumes it and checks
     that the budget is complete, the rows before the kill are unchanged and no id repeats.
     Returns the rows recorded before the kill."""
     cmd = [
-        sys.executable, "-m", "skilang.cli", "learn", "tasks/peg_in_hole.sk", "--evaluations",
+        sys.executable, "-m", "skilang.cli", "learn", task, "--evaluations",
         str(budget), "--worlds", "2", "--episode", "6", "--optimizer", "random", "--out",
         str(out), "--quiet", *options,
     ]  # fmt: skip

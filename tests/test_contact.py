@@ -15,7 +15,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from skilang.runtime import contact
 from skilang.runtime.learning.evaluation import Evaluation, WorldOutcome
-from skilang.runtime.learning.records import FORCE_COLUMNS, RunDirectory, RunDirectoryError
+from skilang.runtime.learning.records import (
+    FORCE_COLUMNS,
+    LATER_COLUMNS,
+    RunDirectory,
+    RunDirectoryError,
+)
 from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.runner import summarize
 from skilang.runtime.trace import (
@@ -316,7 +321,7 @@ def test_a_run_directory_from_before_the_force_columns_is_refused_clearly(
 ) -> None:
     run = _run(tmp_path, peg, 1)
     lines = run.evaluations_path.read_text().splitlines()
-    header = [c for c in lines[0].split(",") if c not in FORCE_COLUMNS]
+    header = [c for c in lines[0].split(",") if c not in LATER_COLUMNS]
     run.evaluations_path.write_text(",".join(header) + "\n")
     with pytest.raises(RunDirectoryError, match=r"csv:1: not this run's columns: .*older skilang"):
         run.read()

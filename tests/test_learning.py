@@ -13,7 +13,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import SEARCH, assert_same_evaluation, children, cmdline, kill_and_resume, skilang
+from helpers import (
+    SEARCH,
+    assert_same_evaluation,
+    children,
+    cmdline,
+    kill_and_resume,
+    peg_without_requirement,
+    skilang,
+)
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import Rates, run_episode
 from skilang.runtime.learning.evaluation import Problem, Request, evaluate
@@ -190,7 +198,8 @@ def test_a_killed_run_resumes_without_loss_or_repeats(tmp_path: Path) -> None:
     completed evaluations before the kill are kept unchanged and no id repeats."""
     BUDGET = 24  # ~0.4 s per evaluation: the kill lands mid-run
     out = tmp_path / "run"
-    kill_and_resume(out, BUDGET, "--workers", "2")
+    task = str(peg_without_requirement(tmp_path))
+    kill_and_resume(out, BUDGET, "--workers", "2", task=task)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["evaluations"] == BUDGET and summary["front"]
     for name in ("pareto.csv", "pareto.png", "progress.png", "run.json", "plan.txt", "bt.xml"):
@@ -200,7 +209,7 @@ def test_a_killed_run_resumes_without_loss_or_repeats(tmp_path: Path) -> None:
     assert listed.returncode == 0
     front = json.loads(listed.stdout)["front"]
     assert front[0]["rank"] == 0
-    run = skilang("run", "tasks/peg_in_hole.sk", "--policy", f"{out}#0", "--episode", "3", "--json")
+    run = skilang("run", task, "--policy", f"{out}#0", "--episode", "3", "--json")
     assert run.returncode == 0, run.stderr
     assert json.loads(run.stdout)["parameters"] == pytest.approx(front[0]["params"])
 
@@ -240,7 +249,7 @@ def test_learning_with_hypermapper_in_the_loop(tmp_path: Path) -> None:
     from skilang.runtime.learning.loop import learn
 
     result = learn(
-        str(ROOT / "tasks" / "peg_in_hole.sk"),
+        str(peg_without_requirement(tmp_path)),
         out=tmp_path / "hm",
         evaluations=6,
         worlds=1,

@@ -107,6 +107,7 @@ BACKENDS = [
     ("random", {}),
     ("optuna", {"sampler": "tpe"}),
     ("optuna", {"sampler": "nsga2"}),
+    ("gp", {"candidates": 300}),
 ]
 
 
@@ -135,7 +136,7 @@ def test_optuna_gp_without_torch_is_a_clear_error(tmp_path: Path) -> None:
         _make("optuna", tmp_path, sampler="gp")
 
 
-@pytest.mark.parametrize("name", ["random", "optuna", "hypermapper"])
+@pytest.mark.parametrize("name", ["random", "optuna", "hypermapper", "gp"])
 def test_a_resume_with_a_gap_in_the_design_proposes_only_the_missing_points(
     name: str, tmp_path: Path
 ) -> None:
@@ -274,6 +275,7 @@ def _unconstrained(problem: Problem) -> Problem:
 LEARNERS = [
     pytest.param("optuna", {"sampler": "tpe"}, 40, id="optuna-tpe"),
     pytest.param("optuna", {"sampler": "nsga2"}, 160, id="optuna-nsga2"),
+    pytest.param("gp", {"candidates": 300}, 30, id="gp"),
     pytest.param("hypermapper", {}, 26, id="hypermapper", marks=pytest.mark.slow),
 ]
 DESIGN = 8

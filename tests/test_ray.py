@@ -13,7 +13,14 @@ from pathlib import Path
 
 import pytest
 import ray
-from helpers import SEARCH, assert_same_evaluation, cmdline, kill_and_resume, skilang
+from helpers import (
+    SEARCH,
+    assert_same_evaluation,
+    cmdline,
+    kill_and_resume,
+    peg_without_requirement,
+    skilang,
+)
 from skilang.runtime.learning.evaluation import Problem, Request, evaluate
 from skilang.runtime.learning.ray_executor import RayExecutor
 
@@ -92,7 +99,8 @@ def test_learning_on_ray_is_killed_and_resumes(cluster: str, tmp_path: Path) -> 
     """`skilang learn --executor ray --address` on the cluster, kill -9 mid-run, `--resume`
     (which reconnects to the recorded address): nothing lost or repeated, as locally."""
     out = tmp_path / "run"
-    kill_and_resume(out, 16, "--executor", "ray", "--address", cluster)
+    task = str(peg_without_requirement(tmp_path))
+    kill_and_resume(out, 16, "--executor", "ray", "--address", cluster, task=task)
     settings = json.loads((out / "run.json").read_text())
     assert settings["executor"] == "ray" and settings["address"] == cluster
     summary = json.loads((out / "summary.json").read_text())

@@ -88,6 +88,12 @@ def make_optimizer(
         from skilang.runtime.learning.optimizers.random_search import RandomOptimizer
 
         return RandomOptimizer(space, n_objectives, seed, initial)
+    if name == "gp":
+        from skilang.runtime.learning.optimizers.gp_backend import GaussianProcessOptimizer
+
+        return GaussianProcessOptimizer(
+            space, n_objectives, seed, initial, candidates=int(opts["candidates"])
+        )
     if name == "optuna":
         from skilang.runtime.learning.optimizers.optuna_backend import OptunaOptimizer
 
