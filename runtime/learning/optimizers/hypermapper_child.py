@@ -47,7 +47,7 @@ def _compat(models: Any) -> None:
     parameters passes `sparse=False`, which scikit-learn 1.4 renamed `sparse_output`."""
     import inspect
 
-    from sklearn.preprocessing import OneHotEncoder  # type: ignore[import-untyped]
+    from sklearn.preprocessing import OneHotEncoder
 
     if "sparse" in inspect.signature(OneHotEncoder.__init__).parameters:
         return
