@@ -1,7 +1,7 @@
 """Which optimiser back end learns best on our real tasks: the measurement behind the default.
 
     python benchmarks/optimizer_bench.py [--tasks peg_in_hole push] [--seeds 0 1 2 3 4]
-        [--optimizers random optuna optuna:gp hypermapper] [--evaluations 400] [--worlds 3]
+        [--optimizers random optuna gp hypermapper] [--evaluations 400] [--worlds 0]
 
 Runs every back end on every task with the same budget, worlds and seeds (real episodes, the
 real optimisers; `NAME:SAMPLER` picks an optuna sampler), then reports per task the
@@ -41,7 +41,9 @@ def main() -> int:
     ap.add_argument("--optimizers", nargs="+", default=["random", "optuna", "hypermapper"])
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     ap.add_argument("--evaluations", nargs="+", type=int, default=[400], help="budget per task")
-    ap.add_argument("--worlds", type=int, default=3)
+    ap.add_argument(
+        "--worlds", type=int, default=0, help="worlds per evaluation (0: the task's learn block)"
+    )
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--initial", type=int, default=10, help="prior initial design, all back ends")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "optimizers")
@@ -73,7 +75,7 @@ def main() -> int:
                         out=None if done else out,
                         resume=out if done else None,
                         evaluations=budgets[task],
-                        worlds=args.worlds,
+                        worlds=args.worlds or None,
                         workers=args.workers,
                         seed=seed,
                         optimizer=backend,
@@ -115,8 +117,10 @@ def main() -> int:
             table[optimizer] = row
         results[task] = table
         need = "none" if required is None else f"success >= {required:g}"
-        print(f"\n{task} (budget {budgets[task]}, {args.worlds} worlds, seeds {args.seeds})")
-        print(f"  requirement {need}; reference point (losses) {[round(x, 4) for x in ref]}")
+        assert compiled.task is not None
+        worlds = args.worlds or compiled.task.learn_settings.worlds
+        print(f"\n{task} (budget {budgets[task]}, {worlds} worlds, seeds {args.seeds})")
+        print(f"  requirement {need}; reference point (losses) {[round(float(x), 4) for x in ref]}")
         cols = [f"hv@{k}" for k in CHECKPOINTS if k <= budgets[task]]
         print(f"  {'optimizer':<12}" + "".join(f"{c:>12}" for c in cols) + f"{'opt s/eval':>12}")
         for optimizer in args.optimizers:
