@@ -10,7 +10,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from helpers import ROOT, skilang
+from helpers import ROOT, peg_without_requirement, skilang
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from skilang.runtime.learning.records import RunSettings
@@ -123,20 +123,10 @@ def test_chosen_is_the_highest_lower_bound_then_the_first_objective() -> None:
 # ---- a real tiny run -----------------------------------------------------------------------------
 
 
-def _task_without_requirement(folder: Path) -> Path:
-    """The peg task without its success requirement: 2 s episodes never insert, and the tiny
-    run needs a front to validate."""
-    text = (ROOT / "tasks" / "peg_in_hole.sk").read_text()
-    lines = [line for line in text.splitlines() if "require success" not in line]
-    task = folder / "peg.sk"
-    task.write_text("\n".join(lines) + "\n")
-    return task
-
-
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("validate")
-    task = _task_without_requirement(folder)
+    task = peg_without_requirement(folder)
     run = folder / "run"
     r = skilang(
         "learn", str(task), "--evaluations", "4", "--worlds", "1", "--episode", "2",
@@ -248,7 +238,7 @@ def _fake_run(
     summary.json, pareto.csv), for the peg task without its requirement."""
     run = folder / "run"
     run.mkdir()
-    task = _task_without_requirement(folder)
+    task = peg_without_requirement(folder)
     settings = RunSettings(
         task_file=str(task), optimizer="random", options={}, seed=7, evaluations=4, worlds=1,
         episode_s=2.0, workers=1, created="2024-01-01T00:00:00+00:00", require_success=required,
