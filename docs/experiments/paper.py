@@ -2,8 +2,14 @@
 from known and unknown start configurations, plots and a results table.
 
     python docs/experiments/paper.py --task peg_in_hole   # or push
-        [--runs 4] [--evaluations 100] [--worlds 7] [--episodes 2] [--validation-worlds 10]
+        [--runs 10] [--evaluations 400] [--worlds W] [--episodes 2] [--validation-worlds 10]
         [--workers 2] [--out runs/experiments/<task>]
+
+The defaults are the paper's protocol (REFERENCE section 1): 10 learning runs of 400
+evaluations, the task's own worlds per evaluation (its learn block: 7 for the peg, 10 for the
+push), the task's success requirement. Baselines: the planner's defaults, 10 random sets drawn
+uniformly from the learnable ranges, and, where the paper states them (the peg), 10 drawn
+from the paper's baseline ranges (`skilang evaluate --baseline random --range ...`).
 
 Seeded throughout (learning run r uses seed r; the evaluations use seed 1000); every step
 resumes from what `--out` already holds, so a stopped experiment continues where it stopped.
@@ -29,14 +35,25 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[2]
 EVAL_SEED = 1000
 CHOSEN = "learned (chosen by validation)"
+#: The random baseline's ranges the paper states (REFERENCE section 1), by task.
+PAPER_RANGES = {
+    "peg_in_hole": [
+        "peg_insertion.force=-7.5..-2.5N",
+        "peg_insertion.path_velocity=0..0.3",
+        "peg_insertion.radius=0..60mm",
+    ],
+}
+PAPER_RANDOM = "random (the paper's ranges)"
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", required=True, choices=["peg_in_hole", "push"])
-    ap.add_argument("--runs", type=int, default=4)
-    ap.add_argument("--evaluations", type=int, default=100)
-    ap.add_argument("--worlds", type=int, default=7, help="worlds per learning evaluation")
+    ap.add_argument("--runs", type=int, default=10)
+    ap.add_argument("--evaluations", type=int, default=400)
+    ap.add_argument(
+        "--worlds", type=int, default=None, help="worlds per learning evaluation (the task's)"
+    )
     ap.add_argument("--episodes", type=int, default=2, help="worlds per start when evaluating")
     ap.add_argument(
         "--validation-worlds",
@@ -57,6 +74,7 @@ def main() -> int:
         start_names,
         write_report,
     )
+    from skilang.runtime.learning.cli import baseline_ranges
     from skilang.runtime.learning.loop import learn
     from skilang.runtime.learning.records import RunDirectory
     from skilang.runtime.learning.validation import chosen
@@ -88,7 +106,15 @@ def main() -> int:
         space_names = [o.name for o in objectives]
         from skilang.runtime.learning.space import SearchSpace
 
-        directory = RunDirectory(run, SearchSpace(compiled.scenario.parameters), space_names)
+        # the run's own requirement (run.json), which its evaluations.csv is marked against
+        required = (
+            RunDirectory.read_settings(run).require_success
+            if (run / "run.json").exists()
+            else compiled.scenario.require_success
+        )
+        directory = RunDirectory(
+            run, SearchSpace(compiled.scenario.parameters), space_names, required
+        )
         done = len(directory.read()) if directory.evaluations_path.exists() else 0
         if done < args.evaluations:
             print(f"learning run {r} ({done}/{args.evaluations} done)", file=sys.stderr)
@@ -144,9 +170,23 @@ def main() -> int:
         ),
     )  # fmt: skip
 
+    ranges = PAPER_RANGES.get(args.task)
+    paper_rand = None
+    if ranges:
+        narrowed = baseline_ranges(compiled.scenario, ranges)
+        paper_rand = cached(
+            base / "evaluation-random-ranges-all.json",
+            lambda: assess(
+                compiled, random_sets(compiled, args.random_sets, EVAL_SEED, narrowed),
+                starts="all", episodes=args.episodes, seed=EVAL_SEED, workers=args.workers,
+                log=base / "workers.log",
+            ),
+        )  # fmt: skip
+
     methods = {
         "planner": planner["sets"],
         "random": rand["sets"],
+        **({PAPER_RANDOM: paper_rand["sets"]} if paper_rand is not None else {}),
         CHOSEN: [s for _, s in picks],
         "learned (whole fronts)": [s for rep in learned for s in rep["sets"]],
     }
@@ -176,6 +216,20 @@ def main() -> int:
             }
             for pick, s in picks
         ],
+        "front_solutions": [
+            [
+                {
+                    "label": s["label"],
+                    "params": s["params"],
+                    "known": rate(s, known),
+                    "unknown": rate(s, unknown),
+                    "learning_success": s["source"]["learning_success_rate"],
+                }
+                for s in rep["sets"]
+            ]
+            for rep in learned
+        ],
+        "random_ranges": ranges or None,
         "front_sizes": [len(f) for f in fronts],
         "average_front_size": statistics.mean(len(f) for f in fronts),
         "wall_s": wall,
@@ -197,7 +251,12 @@ def rate(s: dict[str, Any], names: list[str]) -> float:
 def stats(values: list[float]) -> dict[str, float]:
     if not values:  # every run's front empty: no evaluation met the success requirement
         return {"median": math.nan, "q1": math.nan, "q3": math.nan, "n": 0}
-    q = statistics.quantiles(values, n=4) if len(values) > 1 else [values[0]] * 3
+    # inclusive: quartiles within the data (the exclusive method extrapolates past 0 and 100 %)
+    q = (
+        statistics.quantiles(values, n=4, method="inclusive")
+        if len(values) > 1
+        else [values[0]] * 3
+    )
     return {"median": statistics.median(values), "q1": q[0], "q3": q[2], "n": len(values)}
 
 
@@ -234,11 +293,12 @@ def plot(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    shown = ["planner", "random", CHOSEN]
+    shown = ["planner", "random", *([PAPER_RANDOM] if PAPER_RANDOM in methods else []), CHOSEN]
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
     for ax, (group, names) in zip(axes, (("known", known), ("unknown", unknown)), strict=True):
         data = [[rate(s, names) * 100 for s in methods[m]] for m in shown]
-        ax.boxplot(data, tick_labels=["planner", "random", "learned"])
+        labels = {"planner": "planner", "random": "random", PAPER_RANDOM: "random (paper)"}
+        ax.boxplot(data, tick_labels=[labels.get(m, "learned") for m in shown])
         ax.set_title(f"{group} start configurations ({len(names)})")
         ax.set_ylabel("success rate (%)")
         ax.set_ylim(-5, 105)
@@ -273,6 +333,15 @@ def markdown(results: dict[str, Any]) -> str:
     lines.append(
         f"Front sizes: {results['front_sizes']} (average {results['average_front_size']:.1f})"
     )
+    if results.get("random_ranges"):
+        lines.append(f"The paper's random ranges: {', '.join(results['random_ranges'])}.")
+    lines += ["", "| front solution | learning | known | unknown |", "|---|---|---|---|"]
+    for solutions in results.get("front_solutions", []):
+        for s in solutions:
+            lines.append(
+                f"| {s['label']} | {s['learning_success'] * 100:.0f} % | {s['known'] * 100:.0f} % "
+                f"| {s['unknown'] * 100:.0f} % |"
+            )
     return "\n".join(lines) + "\n"
 
 
