@@ -203,10 +203,19 @@ def baseline_ranges(scenario: Any, specs: list[str]) -> dict[str, tuple[float, f
         name, sep, bounds = spec.partition("=")
         low, dots, high = bounds.partition("..")
         if not sep or not dots:
-            raise ValueError(f"--range {spec!r}: expected SKILL.PARAM=LOW..HIGH[unit]")
+            raise ValueError(
+                f"--range {spec!r}: expected SKILL.PARAM=LOW..HIGH[unit], e.g. "
+                "peg_insertion.force=-7.5..-2.5N"
+            )
         try:
             a = parse_setting(f"{name}={low}")
             b = parse_setting(f"{name}={high}")
+        except ValueError:
+            raise ValueError(
+                f"--range {spec!r}: expected SKILL.PARAM=LOW..HIGH[unit], e.g. "
+                "peg_insertion.force=-7.5..-2.5N"
+            ) from None
+        try:
             lo = resolve_settings(scenario, [(a[0], a[1], a[2] or b[2])])[a[0]]
             hi = resolve_settings(scenario, [(b[0], b[1], b[2])])[b[0]]
         except (ValueError, RunError) as exc:  # their messages name `--set NAME`
