@@ -23,6 +23,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 from skilang.runtime import contact
+from skilang.runtime.objects import peg as peg_object
 from skilang.runtime.world import WorldInstance
 
 from skilang.model import TaskModel
@@ -81,8 +82,8 @@ def peg(mount: mujoco.MjsBody, task: TaskModel, world: WorldInstance, arm: str) 
     pegs = [h for h in held if (o := task.object(h)) is not None and task.is_subtype(o.type, "Peg")]
     if not pegs:
         return MountedTool(0.0)
-    radius = world.scalar(pegs[0], "radius", 0.005)
-    length = world.scalar(pegs[0], "length", 0.06)
+    radius = world.scalar(pegs[0], "radius", peg_object.DEFAULT_RADIUS)
+    length = world.scalar(pegs[0], "length", peg_object.DEFAULT_LENGTH)
     g = mount.add_geom()
     g.name = TOOL_GEOM
     g.type = mujoco.mjtGeom.mjGEOM_CYLINDER

@@ -1,5 +1,5 @@
 """What the standard skills share: the tool orientation, the motion-skill base class and its
-phases (a position-controlled straight move, the gripper's open and close)."""
+phases (a position-controlled straight move, what the arm holds)."""
 
 from __future__ import annotations
 
@@ -96,13 +96,20 @@ class MotionSkill(SkillBehaviour):
         self.feedback_message = f"{self.phase.name}: {error * 1000:.1f} mm to go"
         return Status.RUNNING
 
-    def gripper(self) -> object | None:
-        """The arm's gripper (None: its tool cannot grasp; the message says so)."""
+    def no_gripper(self) -> Status:
+        """FAILURE, saying why: the arm's tool cannot grasp."""
         assert self.backend is not None
-        gripper = self.backend.gripper
-        if gripper is None:
-            self.feedback_message = (
-                f"the arm's tool '{self.backend.scene.tool}' cannot grasp (give the arm "
-                '`tool "gripper"`)'
-            )
-        return gripper
+        self.feedback_message = (
+            f"the arm's tool '{self.backend.scene.tool}' cannot grasp (give the arm "
+            '`tool "gripper"`)'
+        )
+        return Status.FAILURE
+
+    def held_point(self, obj: str, which: str) -> np.ndarray:
+        """Where anchor `which` of the object the arm holds is now (m, world): on its simulated
+        body (in a gripper: wherever it sits in the fingers), the tool point for an object
+        that is not simulated."""
+        assert self.backend is not None
+        if obj in self.backend.scene.objects:
+            return self.backend.anchor(obj, which)
+        return self.backend.tool_position()

@@ -49,16 +49,9 @@ class PegInsertion(MotionSkill):
         self.inserted = False
         self.mouth = backend.believed_anchor(self.box, MOUTH)
         # the tool point to peg tip vector, as the peg sits now (in a gripper: where it is held)
-        self.tip_offset = self._tip() - backend.tool_position()
+        self.tip_offset = self.held_point(self.peg, BOTTOM) - backend.tool_position()
         above = self.mouth + np.array([0.0, 0.0, APPROACH_CLEARANCE]) - self.tip_offset
         self.move("approach", above, APPROACH_SPEED)
-
-    def _tip(self) -> np.ndarray:
-        backend = self.backend
-        assert backend is not None
-        if self.peg in backend.scene.objects:
-            return backend.anchor(self.peg, BOTTOM)
-        return backend.tool_position()  # a peg that is not simulated: the tool point
 
     def _start_insertion(self) -> None:
         backend = self.backend
@@ -85,7 +78,7 @@ class PegInsertion(MotionSkill):
         backend = self.backend
         assert backend is not None
         mouth = backend.anchor(self.box, MOUTH)
-        tip = self._tip()
+        tip = self.held_point(self.peg, BOTTOM)
         radius = backend.world.scalar(self.box, "hole_radius")
         lateral = float(np.hypot(*(tip[:2] - mouth[:2])))
         return bool(tip[2] <= mouth[2] - self.number("insertion_depth") and lateral <= radius)

@@ -37,9 +37,8 @@ class Pick(MotionSkill):
             return
         self.obj = self.args["obj"]
         self.held = False
-        if self.gripper() is None:
-            self.enter("no gripper")
-            return
+        if backend.gripper is None:
+            return  # update() fails, saying why
         backend.gripper.open()
         self.grasp = backend.believed_anchor(self.obj, GRASP)
         self.move("pregrasp", self.grasp + np.array([0.0, 0.0, PREGRASP_HEIGHT]), APPROACH_SPEED)
@@ -56,10 +55,9 @@ class Pick(MotionSkill):
         backend = self.backend
         if backend is None:
             return self.no_backend()
+        if backend.gripper is None:
+            return self.no_gripper()
         phase = self.phase.name
-        if phase == "no gripper":
-            self.gripper()
-            return Status.FAILURE
         if phase in ("pregrasp", "descend", "lift"):
             arrived = self.arrival()
             if arrived != Status.SUCCESS:

@@ -35,23 +35,19 @@ class Place(MotionSkill):
             return
         self.obj, self.where = self.args["obj"], self.args["where"]
         self.placed = False
-        if self.gripper() is None:
-            self.enter("no gripper")
-            return
-        spot = backend.believed_position(self.where)
-        bottom = backend.anchor(self.obj, BOTTOM) if self.obj in backend.scene.objects else None
-        self.offset = np.zeros(3) if bottom is None else bottom - backend.tool_position()
-        self.spot = spot - self.offset
+        if backend.gripper is None:
+            return  # update() fails, saying why
+        offset = self.held_point(self.obj, BOTTOM) - backend.tool_position()
+        self.spot = backend.believed_position(self.where) - offset
         self.move("align", self.spot + np.array([0.0, 0.0, ALIGN_HEIGHT]), ALIGN_SPEED)
 
     def update(self) -> Status:
         backend = self.backend
         if backend is None:
             return self.no_backend()
+        if backend.gripper is None:
+            return self.no_gripper()
         phase = self.phase.name
-        if phase == "no gripper":
-            self.gripper()
-            return Status.FAILURE
         if phase in ("align", "lower", "retreat"):
             arrived = self.arrival()
             if arrived != Status.SUCCESS:
