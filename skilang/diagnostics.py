@@ -114,6 +114,10 @@ class SourceCache:
         self._texts[path] = text
         self._lines.pop(path, None)
 
+    def text(self, path: str) -> str | None:
+        """The whole text of `path` as it was read (None: never added)."""
+        return self._texts.get(path)
+
     def line(self, path: str, line: int) -> str | None:
         lines = self._lines.get(path)
         if lines is None:
@@ -197,8 +201,9 @@ def render_text(diag: Diagnostic, sources: SourceCache) -> str:
     return "\n".join(out)
 
 
-def render_json(diags: list[Diagnostic]) -> str:
-    payload = [
+def diagnostic_dicts(diags: list[Diagnostic]) -> list[dict[str, object]]:
+    """The diagnostics as `skilang check --format json` reports them (also the console's)."""
+    return [
         {
             "severity": d.severity,
             "code": d.code,
@@ -212,4 +217,7 @@ def render_json(diags: list[Diagnostic]) -> str:
         }
         for d in diags
     ]
-    return json.dumps({"diagnostics": payload}, indent=2)
+
+
+def render_json(diags: list[Diagnostic]) -> str:
+    return json.dumps({"diagnostics": diagnostic_dicts(diags)}, indent=2)

@@ -1,0 +1,297 @@
+"""The run directories under the served folder: their status, records and front, read from
+the directories themselves (run.json, scenario.json, evaluations.csv, validation-*.json).
+
+A run's own scenario.json says what it learned (parameters with units, objectives, the success
+requirement), so a run stays readable after its task file changed or moved.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from skilang.console import processes
+from skilang.console.paths import Root
+from skilang.runtime.learning.evaluation import Evaluation
+from skilang.runtime.learning.records import (
+    EVALUATIONS,
+    SETTINGS,
+    RunDirectory,
+    RunDirectoryError,
+    RunSettings,
+)
+from skilang.runtime.learning.space import SearchSpace
+from skilang.runtime.learning.summary import front_of, hypervolume_curve, loss_matrix
+from skilang.runtime.learning.validation import ValidateError, by_evaluation, read_validation
+
+from skilang.scenario import Scenario
+
+SCENARIO = "scenario.json"
+_SCENARIO_MAX_BYTES = 16 << 20
+
+
+class RunUnreadable(ValueError):
+    """A run directory whose records cannot be read as they are (the message says why)."""
+
+
+def status_of(folder: Path, settings: RunSettings | None, recorded: int) -> dict[str, Any]:
+    """`running` (a learner holds the lock), `starting` (a child the console started that has
+    not taken it yet), `done` (the budget is recorded), `stopped` (fewer, no learner),
+    `failed` (the console started it and it ended without recording anything)."""
+    holder = processes.lock_holder(folder)
+    if holder is not None:
+        return {"state": "running", "pid": holder}
+    pid = processes.starting_pid(folder)
+    if pid is not None:
+        return {"state": "starting", "pid": pid}
+    if settings is not None and recorded >= settings.evaluations:
+        return {"state": "done", "pid": None}
+    if settings is None and processes.launch_record(folder) is not None:
+        return {"state": "failed", "pid": None, "log": processes.log_tail(folder)}
+    return {"state": "stopped", "pid": None}
+
+
+def _count_rows(folder: Path) -> int:
+    try:
+        with open(folder / EVALUATIONS, "rb") as f:
+            return max(
+                sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b"")) - 1, 0
+            )
+    except OSError:
+        return 0
+
+
+def is_run(folder: Path) -> bool:
+    """A learning run's folder: run.json, or a learner the console started that has not
+    written it yet (or never did)."""
+    if (folder / SETTINGS).is_file():
+        return True
+    record = processes.launch_record(folder)
+    return bool(record and (record.get("arguments") or [None])[0] == "learn")
+
+
+def list_runs(root: Root) -> list[dict[str, Any]]:
+    """Every run directory under the root, newest first: name, task, status, counts."""
+    out = []
+    for folder, dirs, _files in root.walk():
+        if not is_run(folder):
+            continue
+        dirs[:] = []  # a run's folder holds no runs
+        out.append(run_entry(root, folder))
+    out.sort(key=lambda r: r.get("created") or "", reverse=True)
+    return out
+
+
+def run_entry(root: Root, folder: Path) -> dict[str, Any]:
+    """One line of the runs view (cheap: counts rows, parses nothing else)."""
+    entry: dict[str, Any] = {"path": root.name_of(folder), "name": folder.name}
+    settings: RunSettings | None = None
+    try:
+        settings = RunDirectory.read_settings(folder)
+    except RunDirectoryError as exc:
+        if (folder / SETTINGS).exists():
+            entry["error"] = str(exc)
+    recorded = _count_rows(folder)
+    entry["recorded"] = recorded
+    entry["status"] = status_of(folder, settings, recorded)
+    if settings is not None:
+        entry.update(
+            task_file=settings.task_file,
+            task=_task_name(root, settings.task_file),
+            optimizer=settings.optimizer,
+            evaluations=settings.evaluations,
+            worlds=settings.worlds,
+            executor=settings.executor,
+            created=settings.created,
+            require_success=settings.require_success,
+        )
+    else:
+        record = processes.launch_record(folder) or {}
+        entry["created"] = record.get("started")
+    return entry
+
+
+def _task_name(root: Root, task_file: str) -> str:
+    """The task file as a name under the root where it is one, else as recorded."""
+    try:
+        return root.name_of(Path(task_file))
+    except ValueError:
+        return task_file
+
+
+def read_scenario(folder: Path) -> Scenario:
+    path = folder / SCENARIO
+    try:
+        if path.stat().st_size > _SCENARIO_MAX_BYTES:
+            raise RunUnreadable(f"{SCENARIO}: larger than 16 MiB")
+        return Scenario.model_validate_json(path.read_bytes())
+    except OSError as exc:
+        raise RunUnreadable(f"{SCENARIO}: cannot be read ({exc.strerror or exc})") from None
+    except ValueError as exc:
+        raise RunUnreadable(f"{SCENARIO}: not a scenario this skilang wrote ({exc})") from None
+
+
+@dataclass
+class RunRecords:
+    """A run's settings, scenario and evaluations (in id order), as recorded."""
+
+    folder: Path
+    settings: RunSettings
+    scenario: Scenario
+    evaluations: list[Evaluation]
+    optimizer_s: list[float]
+
+
+def read_records(folder: Path) -> RunRecords:
+    """Reads the run in `folder` (RunUnreadable with the file and reason otherwise)."""
+    try:
+        settings = RunDirectory.read_settings(folder)
+    except RunDirectoryError as exc:
+        raise RunUnreadable(str(exc)) from None
+    scenario = read_scenario(folder)
+    directory = RunDirectory(
+        folder,
+        SearchSpace(scenario.parameters),
+        [o.name for o in scenario.objectives],
+        settings.require_success,
+    )
+    rows: list[tuple[Evaluation, float]] = []
+    if directory.evaluations_path.exists():
+        try:
+            rows = directory.read()
+        except RunDirectoryError as exc:
+            raise RunUnreadable(str(exc)) from None
+    rows.sort(key=lambda r: r[0].id)
+    return RunRecords(folder, settings, scenario, [e for e, _ in rows], [t for _, t in rows])
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def evaluation_row(ev: Evaluation, required: float | None) -> dict[str, Any]:
+    return {
+        "id": ev.id,
+        "params": ev.params,
+        "objectives": {k: _finite(v) for k, v in ev.objectives.items()},
+        "success_rate": ev.success_rate,
+        "feasible": ev.feasible(required),
+        "worlds": len(ev.worlds),
+        "failed": bool(ev.error),
+        "error": ev.error,
+        "wall_s": ev.wall_s,
+    }
+
+
+def eta_s(records: RunRecords) -> float | None:
+    """Seconds left at the run's pace: the remaining evaluations times the mean compute time of
+    one (its worlds' episodes) over the workers; None before the first or after the last."""
+    done = len(records.evaluations)
+    left = records.settings.evaluations - done
+    if done == 0 or left <= 0:
+        return None
+    workers = records.settings.workers or os.cpu_count() or 1
+    mean = sum(e.wall_s for e in records.evaluations) / done
+    return left * mean / workers
+
+
+def run_document(root: Root, folder: Path, *, since: int = -1) -> dict[str, Any]:
+    """The run view: settings, status, parameters (units, ranges), objectives, evaluations with
+    an id above `since` (all by default), the front (ids), the feasible hypervolume curve and the
+    validations. Reads everything from the directory."""
+    records = read_records(folder)
+    s = records.settings
+    required = s.require_success
+    objectives = records.scenario.objectives
+    evs = records.evaluations
+    front = front_of(evs, objectives, required=required) if evs else None
+    curve: list[float] = []
+    if evs and front is not None:
+        curve = hypervolume_curve(evs, objectives, front.reference, required)
+    entry = run_entry(root, folder)
+    return {
+        **entry,
+        "settings": s.model_dump(),
+        "parameters": [p.model_dump() for p in records.scenario.parameters],
+        "objectives": [{"name": o.name, "direction": o.direction} for o in objectives],
+        "requirement": required,
+        "evaluations_list": [evaluation_row(e, required) for e in evs if e.id > since],
+        "failed_evaluations": sum(1 for e in evs if e.error),
+        "front": [e.id for e in front.evaluations] if front else [],
+        "feasible": front.feasible if front else 0,
+        "closest": [e.id for e in front.closest] if front else [],
+        "hypervolume": front.hypervolume if front else 0.0,
+        "hypervolume_curve": curve,
+        "eta_s": eta_s(records),
+        "validations": validations(folder),
+        "validating": processes.starting_pid(folder / "validate") is not None,
+        "validate_log": processes.log_tail(folder / "validate", 3),
+    }
+
+
+def validations(folder: Path) -> dict[str, Any]:
+    """The run's stored validations by start set: {starts: {evaluation id: solution}}."""
+    out: dict[str, Any] = {}
+    for starts in ("known", "unknown", "all"):
+        try:
+            document = read_validation(folder, starts)  # type: ignore[arg-type]
+        except ValidateError as exc:
+            out[starts] = {"error": str(exc)}
+            continue
+        if document is not None:
+            out[starts] = {
+                "worlds_per_start": document.get("worlds_per_start"),
+                "solutions": {str(k): v for k, v in by_evaluation(document).items()},
+            }
+    return out
+
+
+def evaluation_detail(records: RunRecords, eid: int) -> dict[str, Any]:
+    """One evaluation: parameters with units, objectives, and each world's start
+    configuration, status and contact peaks, with the success per start."""
+    from skilang.runtime.world import sample_world
+
+    ev = next((e for e in records.evaluations if e.id == eid), None)
+    if ev is None:
+        raise KeyError(eid)
+    units = {p.name: p.unit for p in records.scenario.parameters}
+    task = records.scenario.task
+    worlds = []
+    per_start: dict[str, list[int]] = {}
+    for w in ev.worlds:
+        world = sample_world(task, records.settings.seed, w.index, "known")
+        start = ", ".join(world.starts.values()) or "(fixed)"
+        worlds.append(
+            {
+                "index": w.index,
+                "start": start,
+                "status": w.status,
+                "success": w.success,
+                "max_contact_N": _finite(w.max_contact_N),
+                "touchdown_N": _finite(w.touchdown_N),
+            }
+        )
+        tally = per_start.setdefault(start, [0, 0])
+        tally[0] += int(w.success)
+        tally[1] += 1
+    row = evaluation_row(ev, records.settings.require_success)
+    return {
+        **row,
+        "units": units,
+        "worlds_detail": worlds,
+        "per_start": {k: {"successes": a, "worlds": n} for k, (a, n) in per_start.items()},
+    }
+
+
+def loss_bounds(records: RunRecords) -> list[list[float]]:
+    """Per objective the finite [min, max] over the run (axis ranges for the plots)."""
+    losses = loss_matrix(records.evaluations, records.scenario.objectives)
+    out = []
+    for column in losses.T if losses.size else []:
+        finite = column[np.isfinite(column)]
+        out.append([float(finite.min()), float(finite.max())] if finite.size else [0.0, 0.0])
+    return out

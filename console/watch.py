@@ -1,0 +1,112 @@
+"""Watch runs: one evaluation's parameters run in one chosen world, filmed close to the tool,
+with the episode's time series (`skilang run --video ... --series ...` as a child process).
+
+Each watch lives in `RUN/watch/e<id>-s<seed>-<start>/` (video.webm, series.json, result.json,
+console.json and console.log), so the page finds it again after a reload or a restart.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+from skilang.console import processes
+from skilang.console.paths import Root
+from skilang.console.runs import RunRecords, read_records
+from skilang.runtime import cli_values
+
+WATCH = "watch"
+VIDEO = "video.webm"
+SERIES = "series.json"
+RESULT = "result.json"
+_START = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]{0,127}")
+
+
+def _folder(run: Path, eid: int, seed: int, start: str | None) -> Path:
+    return run / WATCH / f"e{eid}-s{seed}-{start or 'drawn'}"
+
+
+def start(root: Root, run: Path, form: dict[str, Any]) -> Path:
+    """Starts the watch run the form asks for: `id` (an evaluation of the run), `seed` (of
+    the world), `start` (a start configuration, or none: drawn from the known ones), `camera`
+    (tool or overview). ValueError with the field and reason for a bad form."""
+    records: RunRecords = read_records(run)
+    try:
+        eid = int(str(form.get("id")))
+    except ValueError:
+        raise ValueError("id: an evaluation id of the run") from None
+    ev = next((e for e in records.evaluations if e.id == eid), None)
+    if ev is None:
+        raise ValueError(f"id: the run has no evaluation {eid}")
+    try:
+        seed = cli_values.seed(str(form.get("seed", 0)))
+    except Exception as exc:  # argparse.ArgumentTypeError
+        raise ValueError(f"seed: {exc}") from None
+    start_name = form.get("start") or None
+    if start_name is not None:
+        choices = {c for s in records.scenario.randomization.starts for c in (*s.known, *s.unknown)}
+        if not isinstance(start_name, str) or not _START.fullmatch(start_name):
+            raise ValueError("start: a start configuration's name")
+        if start_name not in choices:
+            raise ValueError(f"start: one of {', '.join(sorted(choices)) or '(none declared)'}")
+    camera = form.get("camera") or "tool"
+    if camera not in ("tool", "overview"):
+        raise ValueError("camera: tool or overview")
+    folder = _folder(run, eid, seed, start_name)
+    if processes.starting_pid(folder) is not None:
+        return folder  # the same watch is being made: the page waits for it
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in (VIDEO, SERIES, RESULT):
+        (folder / name).unlink(missing_ok=True)
+    sets = [
+        f"--set={name}={value!r}" if isinstance(value, float) else f"--set={name}={value}"
+        for name, value in ev.params.items()
+    ]
+    args = [
+        "run",
+        records.settings.task_file,
+        *sets,
+        "--seed",
+        str(seed),
+        "--episode",
+        repr(records.settings.episode_s),
+        "--video",
+        str(folder / VIDEO),
+        "--camera",
+        camera,
+        "--series",
+        str(folder / SERIES),
+        "--json",
+    ]
+    if start_name is not None:
+        args += ["--start", start_name]
+    processes.spawn(folder, args, root.path, stdout=folder / RESULT)
+    return folder
+
+
+def state(root: Root, folder: Path) -> dict[str, Any]:
+    """A watch's state: running, done (with its files' names under the root), or failed (the
+    end of its log)."""
+    out: dict[str, Any] = {"path": root.name_of(folder), "name": folder.name}
+    if processes.starting_pid(folder) is not None:
+        out["state"] = "running"
+        return out
+    video, series = folder / VIDEO, folder / SERIES
+    if video.is_file() and series.is_file():
+        out.update(state="done", video=root.name_of(video), series=root.name_of(series))
+        try:
+            out["result"] = json.loads((folder / RESULT).read_text())
+        except (OSError, ValueError):
+            out["result"] = None
+        return out
+    out.update(state="failed", log=processes.log_tail(folder))
+    return out
+
+
+def list_watches(root: Root, run: Path) -> list[dict[str, Any]]:
+    base = run / WATCH
+    if not base.is_dir():
+        return []
+    return [state(root, f) for f in sorted(base.iterdir()) if f.is_dir() and not f.is_symlink()]
