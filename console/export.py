@@ -22,5 +22,5 @@ def export(root: Root, run: Path, form: dict[str, Any]) -> dict[str, Any]:
         raise ValueError("rank: a front solution's rank (0, 1, ...) or chosen")
     folder = run / EXPORTS
     folder.mkdir(exist_ok=True)
-    policy, xml, document = export_files(run, which, folder)
+    policy, xml, document = export_files(run, int(which) if which.isdigit() else which, folder)
     return {"policy": root.name_of(policy), "xml": root.name_of(xml), "document": document}

@@ -203,6 +203,8 @@ def run_document(root: Root, folder: Path, *, since: int = -1) -> dict[str, Any]
     """The run view: settings, status, parameters (units, ranges), objectives, evaluations with
     an id above `since` (all by default), the front (ids), the feasible hypervolume curve and the
     validations. Reads everything from the directory."""
+    if not (folder / SETTINGS).exists():  # a learner the console started, still compiling
+        return {**run_entry(root, folder), "settings": None, "evaluations_list": []}
     records = read_records(folder)
     s = records.settings
     required = s.require_success

@@ -13,6 +13,7 @@ import re
 import sys
 
 from skilang.runtime import cli_values
+from skilang.runtime.render import CAMERAS, DEFAULT_SIZE, MAX_SIDE, MIN_SIDE, parse_size
 
 _VALUE = re.compile(r"^\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*(\S*)\s*$")
 
@@ -39,9 +40,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         metavar="DIR#K",
         type=cli_values.policy,
         default=None,
-        help="run Pareto solution K of the learning run in DIR (see skilang pareto), or "
-        "DIR#chosen, the one its validation on known starts picks (skilang validate); --set "
-        "values override its parameters",
+        help="run Pareto solution K of the learning run in DIR (see skilang pareto), "
+        "DIR#chosen, the one its validation on known starts picks (skilang validate), or a "
+        "policy file (skilang export); --set values override its parameters",
     )
     r.add_argument("--seed", type=cli_values.seed, default=0, help="seed of the worlds (default 0)")
     r.add_argument(
@@ -57,12 +58,49 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     cli_values.add_episode_option(r)
     r.add_argument("--json", action="store_true", help="one JSON document on stdout")
     r.add_argument(
+        "--start",
+        metavar="NAME",
+        default=None,
+        help="run every world from this start configuration of the task (one of its "
+        "randomize block's known or unknown ones); the rest of each world is drawn as usual",
+    )
+    r.add_argument(
         "--video",
         metavar="PATH",
         default=None,
-        help="render the first world to an MP4 file (offscreen; see docs/runtime.md)",
+        help="render world 0 offscreen to PATH: .mp4 (H.264) or .webm (VP9), both play in "
+        "browsers (see docs/runtime.md#rendering)",
+    )
+    r.add_argument(
+        "--camera",
+        choices=CAMERAS,
+        default="tool",
+        help="the video's camera: tool (default) follows the tool point from 0.3 m, "
+        "overview shows the whole cell",
+    )
+    r.add_argument(
+        "--video-size",
+        metavar="WxH",
+        type=_video_size,
+        default=DEFAULT_SIZE,
+        help=f"the video's frame size in pixels (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}; "
+        f"even sides within {MIN_SIDE}..{MAX_SIDE})",
+    )
+    r.add_argument(
+        "--series",
+        metavar="PATH",
+        default=None,
+        help="write world 0's time series (contact force, tool and reference positions, the "
+        "behaviour tree's steps, 50 Hz) to PATH as JSON; with --video, of the same episode",
     )
     r.set_defaults(func=_cmd_run)
+
+
+def _video_size(text: str) -> tuple[int, int]:
+    try:
+        return parse_size(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
 def parse_setting(text: str) -> tuple[str, float, str | None]:
@@ -80,8 +118,13 @@ def parse_setting(text: str) -> tuple[str, float, str | None]:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     if args.video:
-        from skilang.runtime.render import RenderUnavailable, select_gl
+        from skilang.runtime.render import RenderUnavailable, select_gl, video_codec
 
+        try:
+            video_codec(args.video)  # before probing GL (seconds)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
         try:
             select_gl()  # before MuJoCo's first import, which binds the platform
         except RenderUnavailable as exc:
@@ -89,17 +132,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
             return 1
     try:
         from skilang.runtime.runner import RunError, run_task
+        from skilang.runtime.watch_series import Watch
     except RuntimeError as exc:  # MuJoCo refuses an invalid MUJOCO_GL when it is imported
         print(f"error: cannot load the simulator: {exc}", file=sys.stderr)
         return 1
 
+    watch = None
+    if args.video or args.series:
+        watch = Watch(args.video, args.camera, args.video_size, args.series)
     try:
         settings = [parse_setting(s) for s in args.set]
         if args.policy is not None:
             from skilang.runtime.learning.cli import policy_parameters
 
             given = {name for name, _, _ in settings}
-            chosen = policy_parameters(args.policy)
+            chosen = policy_parameters(args.policy, args.file)
             settings = [(k, float(v), None) for k, v in chosen.items() if k not in given] + settings
         report = run_task(
             args.file,
@@ -108,8 +155,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
             worlds=args.worlds,
             starts=args.starts,
             episode_s=args.episode,
-            video=args.video,
             progress=None if args.json else sys.stderr,
+            start=args.start,
+            watch=watch,
         )
     except (ValueError, OSError, RunError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -159,14 +159,29 @@ def run_dir(text: str) -> Path:
     return path
 
 
+def is_policy_file(text: str) -> bool:
+    """Whether a `--policy` value names a policy file (an existing regular file) rather than
+    DIR#K."""
+    if not text or "\0" in text:
+        return False
+    try:
+        return Path(text).is_file()
+    except (OSError, ValueError):  # a name too long: no file, so it is read as DIR#K
+        return False
+
+
 def policy(text: str) -> str:
     """`DIR#K` (Pareto solution K, a whole number >= 0, of the run in DIR), `DIR#chosen` (the
-    one its validation on known starts picks) or `DIR#all`; the run itself is read later
+    one its validation on known starts picks), `DIR#all`, or the path of a policy file (an
+    existing file: `skilang export`); the run or the file is read later
     (skilang.runtime.learning.assessment.policy_sets)."""
+    if is_policy_file(text):
+        return text
     folder, sep, which = text.rpartition("#")
     if not sep or not folder or "\0" in folder:
+        missing = " (no such file)" if text.endswith(".json") else ""
         raise argparse.ArgumentTypeError(
-            f"expected DIR#K, DIR#chosen or DIR#all, got {_shown(text)}"
+            f"expected DIR#K, DIR#chosen, DIR#all or a policy file, got {_shown(text)}{missing}"
         )
     if which not in ("all", "chosen") and not re.fullmatch(r"[0-9]+", which):
         raise argparse.ArgumentTypeError(

@@ -88,9 +88,12 @@ def run_episode(
     arm: str | None = None,
     on_step: Callable[[mujoco.MjModel, mujoco.MjData, int], None] | None = None,
     dynamics: str = "mujoco",
+    on_tick: Callable[[float, py_trees.trees.BehaviourTree], None] | None = None,
 ) -> EpisodeResult:
     """Runs the tree in `world` until it finishes or `horizon_s` (s) of simulated time pass.
-    `on_step(model, data, n)` is called after every control step (rendering uses it).
+    `on_step(model, data, n)` is called after every control step (rendering uses it),
+    `on_tick(t, tree)` after every tick of the tree at simulated time t (s; the step series of
+    `skilang run --series` uses it).
     `dynamics`: the controller's state source, "mujoco" or "pinocchio" (runtime/backend.py).
     `arm`: the arm object (default: the task's one Arm).
 
@@ -116,6 +119,8 @@ def run_episode(
         world=task.world_graph(),
         backend=backend,
     )
+    if on_tick is not None:  # a post-tick handler: the loop stays as it is without one
+        bt.add_post_tick_handler(lambda tree: on_tick(backend.time, tree))
     n_control = round(horizon_s / rates.control_dt)
     recorder = TraceRecorder(data, n_control, scene.free_bodies, scene.robot_geoms)
     k_phys, k_tick = rates.physics_per_control, rates.controls_per_tick

@@ -8,8 +8,10 @@ from typing import IO, Any
 import numpy as np
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import EpisodeResult, run_episode
+from skilang.runtime.render import RenderError
 from skilang.runtime.scene import build_scene, place_start
 from skilang.runtime.trace import contact_peaks
+from skilang.runtime.watch_series import Watch, watched_episode
 from skilang.runtime.world import (
     StartSet,
     WorldError,
@@ -36,12 +38,15 @@ class RunError(Exception):
     implementation, a world or start configuration the robot cannot run in."""
 
 
-def check_runnable(task: TaskModel, tree: TreeSpec, starts: StartSet = "known") -> None:
+def check_runnable(
+    task: TaskModel, tree: TreeSpec, starts: StartSet = "known", start: str | None = None
+) -> None:
     """Refuses, before anything is simulated, a task the runtime cannot execute: planned skills
     without an implementation (skilang.registry), not exactly one Arm, a start set the task does
-    not declare, a world model whose poses do not resolve, or a start configuration (of the
-    ones `starts` draws from) with the wrong joint count, beyond the joint limits or in
-    collision in the nominal world.
+    not declare, a world model whose poses do not resolve, a `start` that is none of the task's
+    start configurations, or a start configuration (`start`, else the ones `starts` draws
+    from) with the wrong joint count, beyond the joint limits or in collision in the nominal
+    world.
 
     Raises:
         RunError: naming the skills, objects, joints or contacts at fault.
@@ -78,10 +83,16 @@ def check_runnable(task: TaskModel, tree: TreeSpec, starts: StartSet = "known") 
         world = nominal_world(task)
         scene = build_scene(task, world, arm)
         names = [world.ref(arm, "start")]
+        choices = [s for c in task.randomization.starts for s in c.known + c.unknown]
+        if start is not None and start not in (choices or names):
+            raise WorldError(
+                f"--start {start}: not a start configuration of the task (choices: "
+                f"{', '.join(dict.fromkeys(n for n in choices or names if n is not None))})"
+            )
         for choice in task.randomization.starts:
-            names += start_pool(choice, starts)
-        for start in dict.fromkeys(n for n in names if n is not None):
-            place_start(scene, world, start)
+            names += [start] if start is not None else start_pool(choice, starts)
+        for name in dict.fromkeys(n for n in names if n is not None):
+            place_start(scene, world, name)
     except WorldError as exc:
         raise RunError(str(exc)) from exc
 
@@ -139,9 +150,18 @@ def run_task(
     worlds: int = 1,
     starts: StartSet = "known",
     episode_s: float | None = None,
-    video: str | None = None,
     progress: IO[str] | None = sys.stderr,
+    start: str | None = None,
+    watch: Watch | None = None,
 ) -> dict[str, Any] | None:
+    """Runs `worlds` worlds of the run seeded `seed`, each from a start configuration drawn
+    from `starts` (or from `start`, always), and reports them; `watch` records the first
+    world's episode (a video, the series), and the report names what it wrote.
+
+    Raises:
+        RunError: the run cannot start, or `watch`'s recording failed."""
+    if watch is not None:
+        watch.check()
     compiled: CompileResult = compile_file(path)
     for d in compiled.diagnostics:
         if d.severity == "error" and progress is not None:
@@ -151,17 +171,27 @@ def run_task(
     assert compiled.task and compiled.tree and compiled.scenario
     task, tree, scenario = compiled.task, compiled.tree, compiled.scenario
     parameters = resolve_settings(scenario, settings)
-    check_runnable(task, tree, starts)
+    check_runnable(task, tree, starts, start)
     if episode_s is None:
         episode_s = task.learn_settings.episode_s
     horizon = episode_s
     factory = make_controller
     rows = []
+    written: dict[str, Any] | None = None
     for i in range(worlds):
         world: WorldInstance | None = None
         try:
-            world = sample_world(task, seed, i, starts)
-            result = run_episode(task, tree, world, factory, parameters, horizon)
+            world = sample_world(task, seed, i, starts, start)
+            if i == 0 and watch is not None:
+                result, written = watched_episode(
+                    task, tree, world, factory, parameters, horizon, watch
+                )
+            else:
+                result = run_episode(task, tree, world, factory, parameters, horizon)
+        except RenderError as exc:
+            raise RunError(
+                f"offscreen rendering failed ({exc}); see docs/runtime.md#rendering"
+            ) from exc
         except WorldError as exc:  # a randomised value the robot cannot start from
             rows.append(_unrun(i, "invalid", str(exc), world))
         except Exception as exc:  # a failing episode is recorded, as learning records it
@@ -172,17 +202,34 @@ def run_task(
             row = rows[-1]
             print(f"world {i}: {row['status']} ({row['wall_s']:.1f} s wall)", file=progress)
     successes = sum(1 for r in rows if r["success"])
-    if video is not None:
-        _video(task, tree, seed, starts, parameters, horizon, video, progress)
-    return {
+    if watch is not None and written is None:
+        asked = " and ".join(
+            o for o, p in (("--video", watch.video), ("--series", watch.series)) if p
+        )
+        raise RunError(f"{asked} record world 0, which could not run: {rows[0]['message']}")
+    report = {
         "task": task.name,
         "seed": seed,
         "starts": starts,
+        "start": start,
         "parameters": parameters,
         "success_rate": successes / max(len(rows), 1),
         "successes": successes,
         "worlds": rows,
     }
+    if written is not None:
+        report.update(written)
+        if progress is not None:
+            files = written["files"]
+            if "video" in files:
+                print(
+                    f"wrote {written['video']['frames']} frames to {files['video']}", file=progress
+                )
+            elif "video" in written:
+                print("wrote no video: world 0 ended before its first control step", file=progress)
+            if "series" in files:
+                print(f"wrote the series of world 0 to {files['series']}", file=progress)
+    return report
 
 
 def _row(
@@ -223,26 +270,3 @@ def _unrun(i: int, status: str, message: str, world: WorldInstance | None) -> di
         "metrics": {},
         "summary": message,
     }
-
-
-def _video(
-    task: TaskModel,
-    tree: TreeSpec,
-    seed: int,
-    starts: StartSet,
-    parameters: dict[str, float | int | str],
-    horizon: float,
-    video: str,
-    progress: IO[str] | None,
-) -> None:
-    from skilang.runtime.render import render_video
-
-    try:
-        world = sample_world(task, seed, 0, starts)
-        frames = render_video(task, tree, world, make_controller, parameters, horizon, video)
-    except WorldError as exc:
-        raise RunError(f"--video renders world 0, which cannot run: {exc}") from exc
-    except Exception as exc:  # any GL or ffmpeg failure is reported, not raised
-        raise RunError(f"offscreen rendering failed ({exc}); see docs/runtime.md#video") from exc
-    if progress is not None:
-        print(f"wrote {frames} frames to {video}", file=progress)

@@ -3,4 +3,5 @@
 
 from skilang.cli import entry
 
-entry()
+if __name__ == "__main__":
+    entry()

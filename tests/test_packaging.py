@@ -14,10 +14,26 @@ from pathlib import Path
 from helpers import ROOT
 
 #: Folder of each installed namespace, as pyproject's package-dir maps it.
-FOLDERS = {"skilang": "skilang", "skilang.runtime": "runtime", "skilang.stdlib": "stdlib_skills"}
+FOLDERS = {
+    "skilang": "skilang",
+    "skilang.runtime": "runtime",
+    "skilang.stdlib": "stdlib_skills",
+    "skilang.console": "console",
+}
 #: What the compiler must never import: the runtime, the skills' code and the heavy libraries
 #: only the runtime needs.
-FORBIDDEN = ("skilang.runtime", "skilang.stdlib", "mujoco", "pinocchio", "numba", "optuna", "ray")
+FORBIDDEN = (
+    "skilang.runtime",
+    "skilang.stdlib",
+    "skilang.console",
+    "mujoco",
+    "pinocchio",
+    "numba",
+    "optuna",
+    "ray",
+    "starlette",
+    "uvicorn",
+)
 
 
 def _pyproject() -> dict:
@@ -31,7 +47,11 @@ def _package_folders() -> dict[str, Path]:
         base = ROOT / folder
         for init in base.rglob("__init__.py"):
             rel = init.parent.relative_to(base)
-            if namespace == "skilang" and rel.parts and rel.parts[0] in ("runtime", "stdlib"):
+            if (
+                namespace == "skilang"
+                and rel.parts
+                and rel.parts[0] in ("runtime", "stdlib", "console")
+            ):
                 continue
             found[".".join((namespace, *rel.parts))] = init.parent
     return found

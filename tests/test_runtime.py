@@ -132,7 +132,7 @@ def test_video_renders_offscreen(tmp_path: Path) -> None:
     reader = imageio_ffmpeg.read_frames(str(out))
     meta = next(reader)
     frames = list(reader)
-    assert meta["size"] == (480, 360) and len(frames) == 25
+    assert meta["size"] == (640, 480) and len(frames) == 25
 
 
 class _BrokenController:

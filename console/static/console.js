@@ -290,7 +290,14 @@ async function showRun(path, tab) {
     return;
   }
   const views = { progress: progressView, front: frontView, watch: watchView, export: exportView };
-  const view = views[tab] || progressView;
+  const chosen = views[tab] || progressView;
+  // A run the console just started has no settings until its learner has compiled the task.
+  let shown = null;
+  const view = () => {
+    shown = run.settings ? "chosen" : "starting";
+    return run.settings ? chosen() : startingView();
+  };
+  view.update = () => (shown === "chosen" && run.settings && chosen.update ? chosen.update() : view());
   view();
   // Live updates: the stream sends what changed; the browser reconnects by itself and says
   // which evaluation it has last (Last-Event-ID), so a reload or restart misses nothing.
@@ -298,9 +305,15 @@ async function showRun(path, tab) {
   stream = new EventSource(`/api/run/events?path=${q(path)}&since=${last}`);
   stream.addEventListener("run", (ev) => {
     mergeRun(JSON.parse(ev.data));
-    if (view.update) view.update(); else view();
+    view.update();
   });
   stream.addEventListener("problem", (ev) => toast(JSON.parse(ev.data), true));
+}
+
+function startingView() {
+  fill($("#run-body"), h("p", {}, h("span", { class: `badge ${run.status.state}`, id: "run-state" }, run.status.state),
+    run.status.state === "failed" ? " the learner ended before it recorded anything:" : " the learner is compiling the task…"),
+    run.status.log ? h("pre", { class: "diag" }, run.status.log) : null);
 }
 
 function statusLine() {
@@ -417,6 +430,8 @@ function drawFront() {
     plot.on("plotly_click", (ev) => { if (ev.points.length) showEvaluation(ev.points[0].customdata); });
   }
   plot.dataset.ready = String(evs.length);
+  // when the front became clickable, for benchmarks/console_bench.py
+  if (!window.__frontReadyAt) window.__frontReadyAt = performance.now();
 }
 
 async function showEvaluation(id) {
@@ -552,9 +567,10 @@ function drawSeries(el, s) {
   });
   const annotations = (s.steps || []).map((st) => ({ x: (st.start_s + st.end_s) / 2, y: 1.02, xref: "x", yref: "paper", text: st.label || st.skill, showarrow: false, font: { size: 10 } }));
   Plotly.react(el, traces, {
-    margin: { t: 30, r: 10, b: 40, l: 60 }, showlegend: true, legend: { font: { size: 10 } },
+    margin: { t: 30, r: 10, b: 40, l: 60 }, showlegend: true,
+    legend: { orientation: "h", y: -0.12, font: { size: 10 } },
     grid: { rows: 3, columns: 1, pattern: "independent" },
-    xaxis: { title: { text: "t (s)" }, anchor: "y3" }, yaxis: { title: { text: "contact (N)" }, domain: [0.7, 1] },
+    xaxis: { anchor: "y3" }, yaxis: { title: { text: "contact (N)" }, domain: [0.7, 1] },
     yaxis2: { title: { text: "height (m)" }, domain: [0.37, 0.63] }, yaxis3: { title: { text: "position (m)" }, domain: [0, 0.3] },
     shapes: seriesShapes(s), annotations,
   }, { displaylogo: false, responsive: true });

@@ -171,28 +171,42 @@ def read_summary(folder: Path) -> dict[str, Any]:
     return data
 
 
-def policy_sets(spec: str) -> list[ParameterSet]:
-    """`DIR#K` or `DIR#all`: Pareto solutions of the run in DIR (K a rank: 0, 1, ...).
-    Raises ValueError (SummaryError) with the reason for a bad spec or summary."""
+def policy_sets(
+    spec: str, compiled: CompileResult | None = None, *, option: str = "--policy"
+) -> list[ParameterSet]:
+    """`DIR#K` or `DIR#all`: Pareto solutions of the run in DIR (K a rank: 0, 1, ...); or a
+    policy file (policy_file.py), checked against `compiled`, the task it is to run (its
+    content hash, parameters, units and ranges). Raises ValueError (SummaryError,
+    PolicyError) with the reason for a bad spec, summary or policy; messages start with
+    `option`."""
+    from skilang.runtime.cli_values import is_policy_file
+    from skilang.runtime.learning.policy_file import policy_set
+
+    if is_policy_file(spec):
+        if compiled is None or compiled.scenario is None or compiled.task is None:
+            raise ValueError(f"{option} {printable(spec)!r}: a policy file needs its task")
+        return [policy_set(spec, compiled, printable(compiled.task.file))]
     folder, sep, which = spec.rpartition("#")
     if not sep or not folder or "\0" in folder:
-        raise ValueError(f"--policy {printable(spec)!r}: expected DIR#K or DIR#all")
+        raise ValueError(
+            f"{option} {printable(spec)!r}: expected DIR#K or DIR#all (or a policy file)"
+        )
     if which not in ("all", "chosen") and not re.fullmatch(r"[0-9]+", which):
         raise ValueError(
-            f"--policy {printable(spec)!r}: K must be a solution's rank (0, 1, ...), chosen or all"
+            f"{option} {printable(spec)!r}: K must be a solution's rank (0, 1, ...), chosen or all"
         )
     summary = read_summary(Path(folder))
     front = summary["front"]
     shown, where = repr(printable(spec)), printable(str(Path(folder) / SUMMARY))
     if which == "chosen":
-        which = str(_validated_rank(Path(folder), front, shown))
+        which = str(_validated_rank(Path(folder), front, f"{option} {shown}"))
     if which == "all":
         if not front:
-            raise SummaryError(f"--policy {shown}: the Pareto front in {where} is empty")
+            raise SummaryError(f"{option} {shown}: the Pareto front in {where} is empty")
         chosen = front
     elif len(which) > 18 or int(which) >= len(front):
         have = f"solutions 0..{len(front) - 1}" if front else "no solution (an empty front)"
-        raise SummaryError(f"--policy {shown}: {where} has {have}")
+        raise SummaryError(f"{option} {shown}: {where} has {have}")
     else:
         chosen = [front[int(which)]]
     return [
@@ -214,29 +228,30 @@ def policy_sets(spec: str) -> list[ParameterSet]:
 
 def _validated_rank(folder: Path, front: list[dict[str, Any]], shown: str) -> int:
     """The rank of the front solution the run's validation on known starts chooses
-    (validation.chosen). Raises SummaryError when there is no such validation or the one
-    there is no longer covers the front."""
+    (validation.chosen). Raises SummaryError (its message starting with `shown`, the option
+    and its value) when there is no such validation or the one there is no longer covers the
+    front."""
     from skilang.runtime.learning.validation import ValidateError, chosen, read_validation
 
     try:
         validation = read_validation(folder, "known")
     except ValidateError as exc:
-        raise SummaryError(f"--policy {shown}: {exc}") from None
+        raise SummaryError(f"{shown}: {exc}") from None
     if validation is None:
         raise SummaryError(
-            f"--policy {shown}: the run has no validation on known starts: run "
+            f"{shown}: the run has no validation on known starts: run "
             f"`skilang validate {printable(str(folder))} --starts known` first"
         )
     try:
         pick = chosen(validation)
     except (KeyError, TypeError, ValueError, IndexError):
         raise SummaryError(
-            f"--policy {shown}: the validation on known starts names no solution to choose"
+            f"{shown}: the validation on known starts names no solution to choose"
         ) from None
     ranks = {int(item["id"]): int(item["rank"]) for item in front}
     if int(pick["id"]) not in ranks:
         raise SummaryError(
-            f"--policy {shown}: the validated choice (evaluation {pick['id']}) is no longer on "
+            f"{shown}: the validated choice (evaluation {pick['id']}) is no longer on "
             f"the front: validate {printable(str(folder))} again"
         )
     return ranks[int(pick["id"])]

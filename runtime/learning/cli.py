@@ -258,14 +258,25 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
     return 0
 
 
-def policy_parameters(spec: str) -> dict[str, Any]:
-    """`DIR#K` -> the parameters (SI) of Pareto solution K of the run in DIR. Raises
-    ValueError with one line naming the file for a bad spec, a K out of range, or a missing,
-    empty or malformed summary.json (`skilang run --policy`)."""
+def policy_parameters(spec: str, task_file: str | None = None) -> dict[str, Any]:
+    """`DIR#K` -> the parameters (SI) of Pareto solution K of the run in DIR; a policy file
+    -> its parameters, checked against the task `task_file` (policy_file.check_policy).
+    Raises ValueError with one line naming the file for a bad spec, a K out of range, a
+    missing, empty or malformed summary.json, or a policy that does not fit the task
+    (`skilang run --policy`)."""
     from skilang.runtime.learning.assessment import policy_sets
 
     if spec.endswith("#all"):
         raise ValueError(f"--policy {spec!r}: run one solution (DIR#K); evaluate runs them all")
+    if values.is_policy_file(spec):
+        from skilang.compiler import compile_file
+
+        if task_file is None:
+            raise ValueError(f"--policy {spec!r}: a policy file needs the task it runs")
+        compiled = compile_file(task_file)
+        if not compiled.ok:
+            return {}  # the run compiles the task again and refuses it with its diagnostics
+        return dict(policy_sets(spec, compiled)[0].params)
     return dict(policy_sets(spec)[0].params)
 
 
@@ -284,7 +295,7 @@ def register_evaluate(sub: argparse._SubParsersAction) -> None:
         "--policy",
         type=values.policy,
         metavar="DIR#K",
-        help="Pareto solution K of DIR, or DIR#all",
+        help="Pareto solution K of DIR, DIR#all, or a policy file (skilang export)",
     )
     what.add_argument("--baseline", choices=("planner", "random"), help="a baseline")
     p.add_argument("--sets", type=values.count, default=10, help="random baseline: how many sets")
@@ -336,7 +347,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         return 1
     try:
         if args.policy is not None:
-            sets = policy_sets(args.policy)
+            sets = policy_sets(args.policy, compiled)
             known = {p.name for p in compiled.scenario.parameters}
             for pset in sets:
                 if set(pset.params) - known:
@@ -345,8 +356,12 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                         f"{', '.join(sorted(set(pset.params) - known))}, which {args.file} "
                         "does not have (a run of another task?)"
                     )
-            folder = args.out or Path(args.policy.rsplit("#", 1)[0])
-            what = "policy-" + args.policy.rsplit("#", 1)[1]
+            if "policy_file" in sets[0].source:  # the report goes beside the file
+                folder = args.out or Path(args.policy).parent
+                what = "policy-" + Path(args.policy).stem
+            else:
+                folder = args.out or Path(args.policy.rsplit("#", 1)[0])
+                what = "policy-" + args.policy.rsplit("#", 1)[1]
         elif args.baseline == "planner":
             sets, what = [planner_baseline(compiled)], "planner"
             folder = args.out or Path("runs") / f"{compiled.scenario.task_name}-baselines"

@@ -19,21 +19,21 @@ def pareto_indices(losses: np.ndarray) -> list[int]:
         return []
     rows = np.flatnonzero(np.isfinite(losses).all(axis=1))
     pts = losses[rows]
-    candidates: list[int] = []
-    for start in range(0, len(pts), 256):  # chunks bound the (chunk, n, m) comparison
-        block = pts[start : start + 256, None, :]
-        le = np.all(pts[None, :, :] <= block, axis=2)
-        lt = np.any(pts[None, :, :] < block, axis=2)
-        dominated = np.any(le & lt, axis=1)
-        candidates.extend(start + int(i) for i in np.flatnonzero(~dominated))
+    # In lexicographic order a point can only be dominated by one before it, and never
+    # dominates one before it (that one would equal it), so one pass against the front found
+    # so far decides each point: O(n * front) instead of all pairs. A stable sort keeps the
+    # first of equal rows, as the row order would.
+    front = np.empty((0, pts.shape[1]))
     keep: list[int] = []
-    seen: set[tuple[float, ...]] = set()
-    for i in candidates:
-        key = tuple(pts[i])
-        if key not in seen:
-            seen.add(key)
-            keep.append(int(rows[i]))
-    return keep
+    for i in np.lexsort(pts.T[::-1]):
+        p = pts[i]
+        if len(front):
+            le = (front <= p).all(axis=1)
+            if (le & (front < p).any(axis=1)).any() or (le & (front >= p).all(axis=1)).any():
+                continue  # dominated, or equal to a member
+        front = np.vstack([front, p])
+        keep.append(int(rows[i]))
+    return sorted(keep)
 
 
 def hypervolume(front: np.ndarray, reference: np.ndarray) -> float:

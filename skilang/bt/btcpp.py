@@ -5,8 +5,10 @@ Composites map to the built-in nodes (`Sequence`, `ReactiveSequence`, `Fallback`
 nodes: one ID per skill (`go_to_linear` -> `GoToLinear`, or `Skill_<name>` where that is no
 usable ID: see `skill_node_ids`) plus `CheckConditions` (a Condition) and `ApplyEffects` (an
 Action). Ports are attributes: objects and fixed parameter values are
-literals, learnable parameters `{skill.param}` blackboard references. BT.CPP rejects unknown IDs
-and undeclared ports, so a `<TreeNodesModel>` declares every leaf ID with every port it uses.
+literals, learnable parameters `{skill.param}` blackboard references, or, when the tree is
+exported with learned values (`skilang export --xml`), those values as literals (SI numbers).
+BT.CPP rejects unknown IDs and undeclared ports, so a `<TreeNodesModel>` declares every leaf ID
+with every port it uses.
 
 Conditions and atoms are written as in the task language (`not at(arm, home)`, `x != y`),
 several separated by `; `. The document is well-formed XML for every tree of a checked task:
@@ -18,7 +20,7 @@ from __future__ import annotations
 
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from typing import assert_never
 
 from skilang.bt.spec import (
@@ -141,6 +143,8 @@ def port_name_problem(name: str) -> str | None:
 
 
 _Ports = dict[str, str]  # port name -> description, in first-use order
+#: Learned values by blackboard key (`skill.param`), SI units.
+Values = Mapping[str, int | float | str]
 
 #: Characters XML 1.0 does not allow in a document (control characters, surrogates, ...).
 _NOT_XML = re.compile("[^\t\n\r\u0020-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
@@ -178,21 +182,34 @@ def skill_node_ids(skills: Iterable[str]) -> dict[str, str]:
     }
 
 
-def to_btcpp_xml(spec: TreeSpec) -> str:
-    """The tree as a pretty-printed BT.CPP v4 XML document (deterministic, ends in a newline)."""
-    root = btcpp_element(spec)
+def to_btcpp_xml(spec: TreeSpec, values: Values | None = None) -> str:
+    """The tree as a pretty-printed BT.CPP v4 XML document (deterministic, ends in a newline).
+
+    `values` (blackboard key `skill.param` -> value, SI units): learned values written into the
+    learnable ports as literals instead of blackboard references; a key no learnable parameter
+    of the tree has raises BtcppExportError, a learnable parameter without a value keeps its
+    blackboard reference. Without `values` the document is the untuned tree's."""
+    root = btcpp_element(spec, values)
     ET.indent(root, space="  ")
     body = ET.tostring(root, encoding="unicode")
     return f'<?xml version="1.0" encoding="UTF-8"?>\n{body}\n'
 
 
-def btcpp_element(spec: TreeSpec) -> ET.Element:
-    """The `<root>` element of the tree's BT.CPP v4 XML."""
+def btcpp_element(spec: TreeSpec, values: Values | None = None) -> ET.Element:
+    """The `<root>` element of the tree's BT.CPP v4 XML (`values`: as for `to_btcpp_xml`)."""
+    if values is not None:
+        learnable = {key for node in spec.run_nodes() for key in node.learnable.values()}
+        unknown = sorted(set(values) - learnable)
+        if unknown:
+            raise BtcppExportError(
+                f"no learnable parameter of the tree is named {', '.join(unknown)} (learnable: "
+                f"{', '.join(sorted(learnable)) or 'none'})"
+            )
     root = _element(None, "root", {"BTCPP_format": "4", "main_tree_to_execute": spec.name})
     tree = _element(root, "BehaviorTree", {"ID": spec.name})
     models: dict[str, tuple[str, _Ports]] = {}
     skill_ids = skill_node_ids(node.skill for node in spec.run_nodes())
-    _append(tree, spec.root, models, skill_ids)
+    _append(tree, spec.root, models, skill_ids, values or {})
     nodes_model = _element(root, "TreeNodesModel", {})
     for node_id in sorted(models):
         category, ports = models[node_id]
@@ -224,13 +241,14 @@ def _append(
     node: _Composite | _Leaf,
     models: dict[str, tuple[str, _Ports]],
     skill_ids: dict[str, str],
+    values: Values,
 ) -> None:
     if isinstance(node, _Composite):
         element = _element(parent, _composite_tag(node), _composite_attributes(node))
         for child in node.children:
-            _append(element, child, models, skill_ids)
+            _append(element, child, models, skill_ids, values)
         return
-    node_id, category, ports = _leaf_model(node, skill_ids)
+    node_id, category, ports = _leaf_model(node, skill_ids, values)
     attributes = {"name": node.name}
     for port, (value, _description) in ports.items():
         if value is not None:
@@ -263,7 +281,7 @@ def _composite_attributes(node: _Composite) -> dict[str, str]:
 
 
 def _leaf_model(
-    node: _Leaf, skill_ids: dict[str, str]
+    node: _Leaf, skill_ids: dict[str, str], values: Values
 ) -> tuple[str, str, dict[str, tuple[str | None, str]]]:
     """The leaf's node ID, its category (Action/Condition) and its ports (value, description)."""
     match node:
@@ -294,12 +312,12 @@ def _leaf_model(
                 },
             )
         case RunSkillNode():
-            return skill_ids[node.skill], "Action", _skill_ports(node)
+            return skill_ids[node.skill], "Action", _skill_ports(node, values)
         case _:
             assert_never(node)
 
 
-def _skill_ports(node: RunSkillNode) -> dict[str, tuple[str | None, str]]:
+def _skill_ports(node: RunSkillNode, values: Values) -> dict[str, tuple[str | None, str]]:
     ports: dict[str, tuple[str | None, str]] = {}
     for arg, obj in node.args.items():
         ports[_port_name(node, arg)] = (obj, "world object")
@@ -310,7 +328,7 @@ def _skill_ports(node: RunSkillNode) -> dict[str, tuple[str | None, str]]:
                 f"skill '{node.skill}' has a typed parameter and a skill parameter both named "
                 f"'{name}'; BT.CPP ports must be unique"
             )
-        ports[name] = (_parameter_value(p), _parameter_description(p))
+        ports[name] = (_parameter_value(p, values), _parameter_description(p, values))
     return ports
 
 
@@ -322,17 +340,21 @@ def _port_name(node: RunSkillNode, name: str) -> str:
     return name
 
 
-def _parameter_value(p: ParameterBinding) -> str | None:
+def _parameter_value(p: ParameterBinding, values: Values) -> str | None:
+    if p.learnable and p.key is not None and p.key in values:
+        return format_value(values[p.key], p.type)
     if p.learnable:
         return f"{{{p.key}}}"
     return None if p.value is None else format_value(p.value, p.type)
 
 
-def _parameter_description(p: ParameterBinding) -> str:
+def _parameter_description(p: ParameterBinding, values: Values) -> str:
     unit = "" if p.unit == "1" or p.type == "choice" else f" [{p.unit}]"
     if not p.learnable:
         return f"{p.type}{unit}"
     default = "" if p.value is None else f", default {format_value(p.value, p.type)}"
+    if p.key in values:
+        return f"learnable {p.type}{unit}: the learned value of {p.key}{default}"
     return f"learnable {p.type}{unit}: blackboard entry {p.key}{default}"
 
 

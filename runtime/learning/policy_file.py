@@ -1,0 +1,467 @@
+"""Policy files: one chosen solution of a learning run, self-contained, for `skilang run
+--policy FILE`, `skilang evaluate --policy FILE` and the operator console.
+
+A policy file is a JSON document (`skilang export RUN_DIR#K --out FILE`):
+
+    {"format": "skilang-policy", "version": 1,
+     "task": "peg_in_hole", "task_file": "/abs/tasks/peg_in_hole.sk",
+     "task_hash": "sha256:<64 hex digits>",          # task_hash: the task's sources
+     "run": "/abs/runs/quick", "evaluation": 17, "rank": 0, "selected_by": "rank",
+     "parameters": {"peg_insertion.radius": {"value": 0.012, "unit": "m", "shown": "12 mm"}},
+     "learning": {"success_rate": 1.0, "objectives": {...}, "feasible": true},
+     "validation": {"known": {...}},                 # only where the run validated it
+     "created": "2025-01-01T00:00:00+00:00"}
+
+Values are SI numbers (`value`); `unit` is the parameter's SI unit (what the task model
+states: `m`, `N`, `m/s`, `1` for none) and `shown` the value in a readable unit (`12 mm`,
+`45 deg`); both are checked on reading, so a hand edit of one without the other is refused.
+Reading is strict: unknown fields, a wrong format or version, a task whose content hash
+differs from the file's, a parameter the task lacks (or lacks a value for), a value outside its
+range or of the wrong type are refused with one line naming the file (PolicyError).
+
+Light at import: neither MuJoCo nor an optimiser (the compiler is imported where a task is
+compiled).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictBool,
+    StrictInt,
+    StrictStr,
+    ValidationError,
+)
+from skilang.runtime.learning.records import atomic_write, settings_error
+
+from skilang.diagnostics import printable
+from skilang.units import DIMENSIONLESS, UnitError, dim_name, parse_unit, si_dim
+
+if TYPE_CHECKING:
+    from skilang.runtime.learning.assessment import ParameterSet
+
+    from skilang.compiler import CompileResult
+    from skilang.frontend import CheckResult
+    from skilang.scenario import LearnableParameter
+
+FORMAT = "skilang-policy"
+VERSION = 1
+#: The prefix of `task_hash`'s value: the digest it is.
+HASH_PREFIX = "sha256:"
+_MAX_BYTES = 1 << 20
+#: The unit `shown` uses for an SI unit whose values read badly in it (0.012 m, 0.5236 rad).
+_READABLE = {"m": "mm", "m/s": "mm/s", "rad": "deg", "rad/s": "deg/s"}
+#: `shown` carries 6 significant digits: it agrees with `value` within this relative tolerance.
+_SHOWN_RTOL = 1e-5
+
+
+class PolicyError(ValueError):
+    """A policy that cannot be exported, read or run: one line naming the file and why."""
+
+
+# ---- the task's content hash ----------------------------------------------------------------
+
+
+def task_hash(check: CheckResult) -> str:
+    """`sha256:<hex>` of the task's sources: every module the task loads (its `use`s,
+    transitively, the standard library's included), in load order (imports first, the task
+    file last), each as its UTF-8 length and bytes. The texts are the ones the check read (a
+    BOM dropped), so the hash names what was compiled; paths do not enter it, so a task moved
+    or run from another folder keeps its hash, while any edit of any module (a comment too)
+    changes it."""
+    digest = hashlib.sha256(b"skilang-task-sources-1\n")
+    for module in check.program.modules:
+        text = check.sources.text(module.path)
+        if text is None:  # a loaded module is always in the cache; never hash a partial task
+            raise PolicyError(f"{printable(module.path)}: its source is not available")
+        data = text.encode("utf-8", "surrogatepass")
+        digest.update(f"{len(data)}\n".encode())
+        digest.update(data)
+    return HASH_PREFIX + digest.hexdigest()
+
+
+# ---- values with units ----------------------------------------------------------------------
+
+
+def shown_value(value: int | float | str, unit: str, type_: str) -> str:
+    """`value` (SI `unit`) as a person reads it: `12 mm`, `-3.5 N`, `45 deg`, `3`."""
+    if isinstance(value, str) or type_ == "choice":
+        return str(value)
+    if type_ == "int":
+        return str(value) if unit == "1" else f"{value} {unit}"
+    readable = _READABLE.get(unit, unit)
+    if readable == "1":
+        return f"{float(value):.6g}"
+    return f"{float(value) / parse_unit(readable).scale:.6g} {readable}"
+
+
+def _shown_si(shown: str) -> tuple[float, tuple[int, int, int, int]] | None:
+    """`NUMBER [UNIT]` -> (the number in SI, the unit's dimension), or None."""
+    number, _, unit = shown.strip().partition(" ")
+    try:
+        x = float(number)
+        u = parse_unit(unit.strip()) if unit.strip() else None
+    except (ValueError, UnitError):
+        return None
+    if not math.isfinite(x):
+        return None
+    return (x, DIMENSIONLESS) if u is None else (u.to_si(x), u.dim)
+
+
+# ---- the document ---------------------------------------------------------------------------
+
+Finite = Annotated[float, Field(allow_inf_nan=False, strict=True)]
+Fraction = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False, strict=True)]
+Count = Annotated[StrictInt, Field(ge=0)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class PolicyParameter(_Strict):
+    value: StrictInt | Finite | StrictStr
+    unit: Annotated[StrictStr, Field(min_length=1)]
+    shown: StrictStr
+
+
+class PolicyLearning(_Strict):
+    """What the run measured of the solution while learning (its evaluation's worlds)."""
+
+    success_rate: Fraction
+    objectives: dict[StrictStr, Finite | None]
+    # against the run's `require success` (null: the run had none)
+    feasible: StrictBool | None
+
+
+class PolicyValidation(_Strict):
+    """The solution in the run's validation on one start set (`skilang validate`)."""
+
+    seed: Count
+    worlds_per_start: Annotated[StrictInt, Field(ge=1)]
+    successes: Count
+    episodes: Annotated[StrictInt, Field(ge=1)]
+    success_rate: Fraction
+    interval: tuple[Fraction, Fraction]
+    objectives: dict[StrictStr, Finite | None]
+    meets_requirement: StrictBool | None
+
+
+class PolicyDocument(_Strict):
+    format: Literal["skilang-policy"]
+    version: Literal[1]
+    task: StrictStr
+    task_file: StrictStr
+    task_hash: Annotated[StrictStr, Field(pattern=r"^sha256:[0-9a-f]{64}$")]
+    run: StrictStr
+    evaluation: Count
+    rank: Count
+    # how the solution was picked: its rank (RUN_DIR#K) or the validation's choice (#chosen)
+    selected_by: Literal["rank", "validation"]
+    parameters: dict[StrictStr, PolicyParameter]
+    learning: PolicyLearning
+    validation: dict[Literal["known", "unknown", "all"], PolicyValidation] | None = None
+    created: StrictStr
+
+    def values(self) -> dict[str, int | float | str]:
+        """The parameters' values (SI), by qualified name."""
+        return {name: p.value for name, p in self.parameters.items()}
+
+
+# ---- exporting ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Exported:
+    """A run's solution ready to be written: the policy document and the compiled task it
+    was checked against (for the BT.CPP XML); `warnings` about validation files that could
+    not be read (they are left out of the document)."""
+
+    document: dict[str, Any]
+    compiled: CompileResult
+    warnings: list[str] = field(default_factory=list)
+
+    def xml(self) -> str:
+        """The task's BehaviorTree.CPP v4 XML with the learned values in its ports."""
+        return policy_xml(self.document, self.compiled)
+
+
+def export_solution(
+    run_dir: Path | str, which: int | str, task_file: str | None = None
+) -> Exported:
+    """Solution `which` (a rank K, or "chosen": the one the run's validation on known starts
+    picks) of the run in `run_dir`, as a policy document. The run's task is compiled from
+    run.json's task file (`task_file` where it moved) and must still have the run's
+    parameters and objectives. Raises ValueError (PolicyError, SummaryError, ValidateError,
+    RunDirectoryError) with one line for a missing or damaged run, a bad rank, an empty front,
+    a task that no longer compiles or changed."""
+    from skilang.runtime.learning.assessment import policy_sets, read_summary
+    from skilang.runtime.learning.records import RunDirectory
+    from skilang.runtime.learning.validation import (
+        _check_same_task,
+        _compiled,
+        front_validations,
+    )
+
+    folder = Path(run_dir)
+    which = str(which)
+    if which == "all":
+        raise PolicyError(f"{printable(str(folder))}#all: export one solution (#K or #chosen)")
+    settings = RunDirectory.read_settings(folder)
+    summary = read_summary(folder)
+    (pset,) = policy_sets(f"{folder}#{which}", option="export")
+    compiled = _compiled(settings, folder, task_file)
+    assert compiled.scenario is not None and compiled.task is not None
+    _check_same_task(compiled, printable(task_file or settings.task_file), summary, [pset])
+    evaluation = int(pset.source["evaluation"])
+    validations, warnings = front_validations(folder, summary["front"])
+    validated: dict[str, Any] = {}
+    for v in validations:
+        if evaluation in v["solutions"]:
+            entry = _validated(v["solutions"][evaluation], v)
+            try:
+                PolicyValidation.model_validate(entry)
+            except ValidationError as exc:  # one damaged validation must not block the export
+                warnings.append(settings_error(f"{v['file']} (left out)", exc))
+                continue
+            validated[v["starts"]] = entry
+    required, success_rate = settings.require_success, pset.source["learning_success_rate"]
+    document: dict[str, Any] = {
+        "format": FORMAT,
+        "version": VERSION,
+        "task": compiled.task.name,
+        "task_file": str(Path(task_file or settings.task_file).resolve()),
+        "task_hash": task_hash(compiled.check),
+        "run": str(folder.resolve()),
+        "evaluation": evaluation,
+        "rank": int(pset.source["rank"]),
+        "selected_by": "validation" if which == "chosen" else "rank",
+        "parameters": {
+            p.name: {
+                "value": pset.params[p.name],
+                "unit": p.unit,
+                "shown": shown_value(pset.params[p.name], p.unit, p.type),
+            }
+            for p in compiled.scenario.parameters
+        },
+        "learning": {
+            "success_rate": success_rate,
+            "objectives": pset.source["learning_objectives"],
+            # as the run judged it (Evaluation.feasible) against its own requirement
+            "feasible": None if required is None else required - success_rate <= 0.0,
+        },
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+    if validated:
+        document["validation"] = validated
+    _model(document, printable(str(folder)))  # what is written can be read back
+    return Exported(document, compiled, warnings)
+
+
+def _validated(solution: dict[str, Any], stored: dict[str, Any]) -> dict[str, Any]:
+    """The figures of `solution` in the stored validation `stored` (front_validations); a
+    missing one is None, which PolicyValidation then refuses."""
+    return {
+        "seed": stored.get("seed"),
+        "worlds_per_start": stored.get("worlds_per_start"),
+        **{
+            key: solution.get(key)
+            for key in ("successes", "episodes", "success_rate", "interval", "objectives")
+        },
+        "meets_requirement": solution.get("meets_requirement"),
+    }
+
+
+def policy_document(
+    run_dir: Path | str, which: int | str, task_file: str | None = None
+) -> dict[str, Any]:
+    """The policy document of solution `which` (rank K or "chosen") of the run in `run_dir`
+    (export_solution)."""
+    return export_solution(run_dir, which, task_file).document
+
+
+def export_files(
+    run_dir: Path | str, which: int | str, folder: Path | str, task_file: str | None = None
+) -> tuple[Path, Path, dict[str, Any]]:
+    """Solution `which` of the run in `run_dir` written into `folder` (an existing directory)
+    as `policy-eval-<id>.json` and `bt-eval-<id>.xml`, named by evaluation id (a rank changes
+    when a resumed run's front grows; the id does not): (policy path, XML path, document).
+    Raises as export_solution, and OSError when a file cannot be written."""
+    exported = export_solution(run_dir, which, task_file)
+    xml = exported.xml()  # before anything is written: a refused tree leaves no policy
+    evaluation = exported.document["evaluation"]
+    policy_path = write_policy(Path(folder) / f"policy-eval-{evaluation}.json", exported.document)
+    xml_path = Path(folder) / f"bt-eval-{evaluation}.xml"
+    atomic_write(xml_path, xml.encode("utf-8"))
+    return policy_path, xml_path, exported.document
+
+
+def policy_xml(document: dict[str, Any] | PolicyDocument, compiled: CompileResult) -> str:
+    """The BT.CPP v4 XML of `compiled`'s tree with the policy's values (SI) in the learnable
+    ports."""
+    from skilang.bt.btcpp import to_btcpp_xml
+
+    assert compiled.tree is not None
+    doc = document if isinstance(document, PolicyDocument) else _model(document, "the policy")
+    return to_btcpp_xml(compiled.tree, doc.values())
+
+
+def write_policy(path: Path | str, document: dict[str, Any]) -> Path:
+    """The policy file at `path`, replaced all at once (records.atomic_write; OSError on
+    failure, the old file kept)."""
+    _model(document, printable(str(path)))
+    target = Path(path)
+    atomic_write(target, (json.dumps(document, indent=2, allow_nan=False) + "\n").encode())
+    return target
+
+
+# ---- reading and checking -------------------------------------------------------------------
+
+
+def read_policy(path: Path | str) -> PolicyDocument:
+    """The policy file at `path`, checked as a document (not yet against a task). Raises
+    PolicyError naming the file for one that is missing, unreadable, oversized, not JSON, of
+    another format or version, or with a missing, unknown or malformed field."""
+    where = printable(str(path))
+    file = Path(path)
+    try:
+        if not file.is_file():
+            raise PolicyError(
+                f"{where}: {'not a regular file' if file.exists() else 'no such file'}"
+            )
+        with file.open("rb") as f:
+            data = f.read(_MAX_BYTES + 1)
+    except OSError as exc:
+        raise PolicyError(f"{where}: cannot be read ({exc.strerror or exc})") from None
+    if len(data) > _MAX_BYTES:
+        raise PolicyError(f"{where}: larger than {_MAX_BYTES >> 20} MiB: not a policy file")
+    try:
+        document = json.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise PolicyError(f"{where}: not UTF-8 text ({exc.reason})") from None
+    except json.JSONDecodeError as exc:
+        raise PolicyError(f"{where}:{exc.lineno}:{exc.colno}: not JSON ({exc.msg})") from None
+    return _model(document, where)
+
+
+def _model(document: Any, where: str) -> PolicyDocument:
+    if not isinstance(document, dict) or document.get("format") != FORMAT:
+        raise PolicyError(f'{where}: not a policy file (no "format": "{FORMAT}")')
+    version = document.get("version")
+    if version != VERSION:
+        shown = printable(json.dumps(version))[:20]
+        raise PolicyError(
+            f"{where}: policy file version {shown}; this skilang reads version {VERSION}"
+        )
+    try:
+        return PolicyDocument.model_validate(document)
+    except ValidationError as exc:
+        raise PolicyError(settings_error(where, exc)) from None
+
+
+def check_policy(
+    policy: PolicyDocument, compiled: CompileResult, where: str, task: str
+) -> dict[str, int | float | str]:
+    """The values (SI) of `policy` (read from `where`) for the compiled task (its file
+    `task`), after checking that the policy was made for this very task (content hash), names
+    exactly the task's learnable parameters, each in its SI unit, of its type, inside its range
+    and agreeing with its `shown` text. Raises PolicyError with one line otherwise."""
+    assert compiled.scenario is not None
+    have = task_hash(compiled.check)
+    if policy.task_hash != have:
+        raise PolicyError(
+            f"{where}: made for the task with content hash {policy.task_hash} "
+            f"({printable(policy.task_file)}), but {task} has {have}: the task changed since the "
+            "export, or it is another task; export the solution again"
+        )
+    declared = {p.name: p for p in compiled.scenario.parameters}
+    unknown = sorted(set(policy.parameters) - set(declared))
+    if unknown:
+        raise PolicyError(
+            f"{where}: parameter '{printable(unknown[0])}': {task} has no such learnable "
+            f"parameter (learnable: {', '.join(declared) or 'none'})"
+        )
+    missing = [name for name in declared if name not in policy.parameters]
+    if missing:
+        raise PolicyError(f"{where}: gives no value for {', '.join(missing)} of {task}")
+    return {name: _checked(name, policy.parameters[name], p, where) for name, p in declared.items()}
+
+
+def _checked(
+    name: str, given: PolicyParameter, p: LearnableParameter, where: str
+) -> int | float | str:
+    what = f"{where}: parameter '{name}'"
+    try:
+        dim = DIMENSIONLESS if given.unit == "1" else parse_unit(given.unit).dim
+    except UnitError as exc:
+        raise PolicyError(f"{what}: {exc}") from None
+    if dim != si_dim(p.unit):
+        raise PolicyError(
+            f"{what}: '{printable(given.unit)}' is not a unit of {dim_name(si_dim(p.unit))} "
+            f"(the parameter is in {p.unit})"
+        )
+    if given.unit != p.unit:
+        raise PolicyError(
+            f"{what}: unit '{printable(given.unit)}': a policy file holds SI values; this "
+            f"parameter's unit is '{p.unit}'"
+        )
+    value = given.value
+    if p.type == "choice":
+        if not isinstance(value, str) or value not in p.choices:
+            raise PolicyError(f"{what}: expected one of {', '.join(p.choices)}, got {value!r}")
+        if given.shown != value:
+            raise PolicyError(f"{what}: shown {given.shown!r} disagrees with the value {value!r}")
+        return value
+    if isinstance(value, str) or (p.type == "int" and not isinstance(value, int)):
+        raise PolicyError(f"{what}: expected {'a whole' if p.type == 'int' else 'a'} number, "
+                          f"got {json.dumps(value)}")  # fmt: skip
+    assert p.low is not None and p.high is not None
+    if not p.low <= value <= p.high:
+        raise PolicyError(
+            f"{what}: {value:g} {p.unit} is outside its range [{p.low:g}, {p.high:g}] {p.unit}"
+        )
+    shown = _shown_si(given.shown)
+    if (
+        shown is None
+        or shown[1] != dim
+        or not math.isclose(shown[0], value, rel_tol=_SHOWN_RTOL, abs_tol=1e-15)
+    ):
+        raise PolicyError(
+            f"{what}: shown {printable(given.shown)!r} disagrees with the value {value:g} "
+            f"{p.unit} (expected {shown_value(value, p.unit, p.type)!r})"
+        )
+    return value if p.type == "int" else float(value)
+
+
+def policy_set(path: Path | str, compiled: CompileResult, task: str) -> ParameterSet:
+    """The policy file at `path`, checked against the compiled task (its file `task`), as a
+    parameter set of `skilang evaluate` (assessment.ParameterSet)."""
+    from skilang.runtime.learning.assessment import ParameterSet
+
+    where = printable(str(path))
+    policy = read_policy(path)
+    params = check_policy(policy, compiled, where, task)
+    return ParameterSet(
+        Path(path).name,
+        params,
+        {
+            "kind": "learned",
+            "policy_file": str(Path(path).resolve()),
+            "task_hash": policy.task_hash,
+            "run": policy.run,
+            "rank": policy.rank,
+            "evaluation": policy.evaluation,
+            "learning_success_rate": policy.learning.success_rate,
+            "learning_objectives": policy.learning.objectives,
+        },
+    )
