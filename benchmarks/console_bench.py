@@ -40,6 +40,11 @@ Plotly.newPlot("p", [{{type: n > 3000 ? "scattergl" : "scatter", mode: "markers"
 </script></body></html>"""
 
 
+class _Quiet(http.server.SimpleHTTPRequestHandler):
+    def log_message(self, format: str, *args: Any) -> None:
+        pass
+
+
 def _port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -113,7 +118,7 @@ def main() -> int:
         # from the folder), its Plotly from the console
         bare_dir = Path(tmp) / "bare"
         bare_dir.mkdir()
-        handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=bare_dir)
+        handler = functools.partial(_Quiet, directory=bare_dir)
         static = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
         threading.Thread(target=static.serve_forever, daemon=True).start()
         bare_url = f"http://127.0.0.1:{static.server_address[1]}/"
