@@ -142,9 +142,10 @@ STARTS = ("known", "unknown", "all")
 
 
 def validate(root: Root, run: Path, form: dict[str, Any]) -> Path:
-    """Starts `skilang validate RUN --worlds N --starts S [--top K]`: the run's front solutions
-    on fresh worlds; the child writes validation-<starts>.json into the run (the page sees it
-    appear). Its own output goes to RUN/validate/console.log. Busy while one runs."""
+    """Starts `skilang validate RUN --worlds N --starts S [--top K | --ranks K,...]`: the run's
+    front solutions on fresh worlds; the child writes validation-<starts>.json into the run
+    (the page sees it appear); its own output goes to RUN/validate/console.log. Busy while
+    one runs."""
     worlds = str(form.get("worlds") or 50).strip()
     try:
         cli_values.count(worlds)
@@ -154,14 +155,23 @@ def validate(root: Root, run: Path, form: dict[str, Any]) -> Path:
     if starts not in STARTS:
         raise FormError("starts", f"starts: one of {', '.join(STARTS)}")
     args = ["validate", str(run), "--worlds", worlds, "--starts", str(starts)]
-    top = form.get("top")
-    if top not in (None, ""):
+    top, ranks = form.get("top"), form.get("ranks")
+    if top not in (None, "") and ranks not in (None, ""):
+        raise FormError("ranks", "ranks: give the solutions or the first K, not both")
+    for name, check, option in (
+        ("top", cli_values.count, "--top"),
+        ("ranks", cli_values.ranks, "--ranks"),
+    ):
+        value = form.get(name)
+        if value in (None, ""):
+            continue
+        text = ",".join(str(v) for v in value) if isinstance(value, list) else str(value)
         try:
-            cli_values.count(str(top))
+            check(text)
         except argparse.ArgumentTypeError as exc:
-            raise FormError("top", f"top: {exc}") from None
-        args += ["--top", str(top)]
-    unknown = set(form) - {"run", "worlds", "starts", "top"}
+            raise FormError(name, f"{name}: {exc}") from None
+        args += [option, text]
+    unknown = set(form) - {"run", "worlds", "starts", "top", "ranks"}
     if unknown:
         raise FormError(sorted(unknown)[0], f"{sorted(unknown)[0]}: not a field of this form")
     folder = run / VALIDATION

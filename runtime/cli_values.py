@@ -191,6 +191,19 @@ def policy(text: str) -> str:
     return text
 
 
+def ranks(text: str) -> list[int]:
+    """`K[,K...]`: front solutions by rank (whole numbers >= 0, each once), in the given order."""
+    out: list[int] = []
+    for item in text.split(","):
+        value = _whole(item.strip())
+        if value < 0:
+            raise argparse.ArgumentTypeError(f"a rank is 0 or more, got {_shown(item)}")
+        if value in out:
+            raise argparse.ArgumentTypeError(f"rank {value} given twice")
+        out.append(value)
+    return out
+
+
 def optimizer_options(text: str) -> dict[str, Any]:
     """`KEY=VALUE[,KEY=VALUE...]`: options of the optimiser back ends (docs/learning.md),
     whole numbers read as such (`initial_samples=20,sampler=gp`). A key no back end has is
@@ -224,5 +237,6 @@ TYPES: dict[str, Callable[[str], Any]] = {
     "out_dir": out_dir,
     "run_dir": run_dir,
     "policy": policy,
+    "ranks": ranks,
     "optimizer_options": optimizer_options,
 }

@@ -5,6 +5,10 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import socket
+import subprocess
+import sys
 import threading
 import time
 import warnings
@@ -173,25 +177,47 @@ def test_a_run_started_stopped_and_resumed_from_the_console(
 
 
 @pytest.mark.slow
-def test_a_console_run_outlives_the_server_and_a_new_server_sees_it(served: Path) -> None:
-    first = TestClient(create_app(served))
-    r = first.post("/api/runs", json={"task": "tasks/peg.sk", **TINY, "evaluations": "6"})
-    assert r.status_code == 202, r.text
+def test_a_console_run_outlives_a_killed_server_and_a_new_server_sees_it(served: Path) -> None:
+    import httpx
+
+    port = _free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "skilang", "serve", str(served), "--port", str(port)],
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    base = f"http://127.0.0.1:{port}"
+    try:
+        _wait(lambda: _listening(port), 60)
+        r = httpx.post(
+            f"{base}/api/runs",
+            json={"task": "tasks/peg.sk", **TINY, "evaluations": "8"},
+            timeout=60,
+        )
+        assert r.status_code == 202, r.text
+    finally:
+        os.killpg(server.pid, signal.SIGKILL)  # the server and everything in its group
+        server.wait()
     run = served / r.json()["run"]
-    pid = json.loads((run / "console.json").read_text())["pid"]
-    assert os.getsid(pid) == pid  # its own session: a console killed with its group spares it
-    del first
+    _wait(lambda: (run / "evaluations.csv").exists() and len(rows(run)) >= 1)
     second = TestClient(create_app(served))
     state = second.get("/api/run", params={"path": r.json()["run"]}).json()["status"]["state"]
-    assert state in ("running", "starting", "done")
-    _wait(
-        lambda: (
-            (run / "evaluations.csv").exists() and len(rows(run)) == 6 and lock_holder(run) is None
-        )
-    )
+    assert state in ("running", "done")
+    _wait(lambda: len(rows(run)) == 8 and lock_holder(run) is None)
     assert (
         second.get("/api/run", params={"path": r.json()["run"]}).json()["status"]["state"] == "done"
     )
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
 
 
 @pytest.mark.slow
@@ -232,3 +258,25 @@ def test_the_cli_has_serve_help() -> None:
     assert r.returncode == 0 and "127.0.0.1" in r.stdout
     bad = skilang("serve", str(ROOT / "nowhere"))
     assert bad.returncode == 2 and "no such directory" in bad.stderr
+
+
+@pytest.mark.parametrize(
+    ("form", "field"),
+    [
+        ({"worlds": "0"}, "worlds"),
+        ({"starts": "some"}, "starts"),
+        ({"top": "-1"}, "top"),
+        ({"ranks": "0,0"}, "ranks"),
+        ({"ranks": "1", "top": "2"}, "ranks"),
+        ({"seed": "1"}, "seed"),
+    ],
+)
+def test_the_validation_form_is_checked(
+    served: Path, client: TestClient, form: dict[str, str], field: str
+) -> None:
+    run = served / "runs" / "r"
+    run.mkdir(parents=True)
+    (run / "run.json").write_text("{}")
+    r = client.post("/api/validate", json={"run": "runs/r", **form})
+    assert r.status_code == 400, r.text
+    assert r.json()["field"] == field

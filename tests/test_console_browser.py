@@ -226,3 +226,22 @@ def test_an_exported_policy_runs_with_skilang_run(
     ran = skilang("run", str(served / "tasks" / "peg.sk"), "--policy", str(served / policy),
                   "--episode", "1", "--json", cwd=served)  # fmt: skip
     assert ran.returncode == 0, ran.stderr
+
+
+def test_a_ticked_solution_is_validated_with_its_interval(
+    browser: Any, url: str, learned: str, shots: Path
+) -> None:
+    _click_front_point(browser, url, learned)
+    browser.find_element("id", "pick-validate").click()
+    assert "solutions" in browser.find_element("id", "validate-picked").text
+    worlds = browser.find_element("id", "validate-worlds")
+    worlds.clear()
+    worlds.send_keys("2")
+    browser.find_element("id", "validate-go").click()
+    cells = wait_for(
+        browser,
+        "[...document.querySelectorAll('.validation-table tr td')].map(e => e.textContent)",
+        240,
+    )
+    assert any("–" in c and "%" in c for c in cells)  # the 95 % interval
+    shot(browser, shots, "validation")

@@ -298,6 +298,8 @@ def test_bad_requests_are_refused_before_anything_runs(tmp_path: Path) -> None:
     run = _fake_run(tmp_path)
     for kwargs, fragment in [
         ({"top": 0}, "at least one solution"),
+        ({"ranks": [0, 99]}, r"--ranks: the front has solutions 0\.\.\d+, not \[99\]"),
+        ({"ranks": []}, "--ranks"),
         ({"seed": 7}, "the run's own seed"),
         ({"task_file": str(ROOT / "tasks" / "push.sk")}, "the task changed since the run"),
         ({"task_file": str(tmp_path / "none.sk")}, "--task"),
@@ -315,6 +317,11 @@ def test_bad_inputs_end_to_end(tmp_path: Path) -> None:
     assert r.returncode == 2 and "no such directory" in r.stderr and "Traceback" not in r.stderr
     r = skilang("validate", str(tmp_path), "--top", "0")
     assert r.returncode == 2 and "argument --top" in r.stderr and "Traceback" not in r.stderr
+    for bad in ("1,1", "-1", "x"):
+        r = skilang("validate", str(tmp_path), "--ranks", bad)
+        assert r.returncode == 2 and "argument --ranks" in r.stderr and "Traceback" not in r.stderr
+    r = skilang("validate", str(tmp_path), "--ranks", "0", "--top", "1")
+    assert r.returncode == 2 and "not allowed with" in r.stderr
     r = skilang("validate", str(tmp_path))
     assert r.returncode == 1 and r.stderr.startswith("error: ") and r.stderr.count("\n") == 1
     assert "not a learning run directory" in r.stderr

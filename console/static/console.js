@@ -373,6 +373,7 @@ function evaluationsTable(list) {
 // ---- front -------------------------------------------------------------------------------------
 let pair = [0, 1];
 let selected = null;
+const chosenForValidation = new Set(); // front ranks the operator picked to validate
 
 function frontView() {
   const body = $("#run-body");
@@ -398,6 +399,7 @@ function drawFront() {
   const evs = [...run.all.values()].filter((e) => !e.failed && e.objectives[xo.name] !== null && e.objectives[yo.name] !== null);
   const type = evs.length > 3000 ? "scattergl" : "scatter";
   const validated = (run.validations.known || {}).solutions || {};
+  const units = Object.fromEntries(run.parameters.map((p) => [p.name, p.unit]));
   const groups = [
     ["not feasible", evs.filter((e) => !e.feasible), { size: 6, opacity: 0.35, color: "#8c959f" }],
     ["feasible", evs.filter((e) => e.feasible && !run.frontSet.has(e.id)), { size: 8, opacity: 0.8 }],
@@ -408,7 +410,8 @@ function drawFront() {
     type, name: `${name} (${list.length})`, mode: g === 2 ? "lines+markers" : "markers",
     x: list.map((e) => e.objectives[xo.name]), y: list.map((e) => e.objectives[yo.name]),
     customdata: list.map((e) => e.id),
-    text: list.map((e) => `#${e.id} success ${pct(e.success_rate)}` + (validated[e.id] ? ` · validated ${pct(validated[e.id].success_rate)}` : "")),
+    text: list.map((e) => `#${e.id} success ${pct(e.success_rate)}` + (validated[e.id] ? ` · validated ${pct(validated[e.id].success_rate)}` : "") +
+      "<br>" + Object.entries(e.params).map(([k, v]) => `${k} = ${fmt(v, units[k])}`).join("<br>")),
     hovertemplate: "%{text}<br>%{x:.4g}, %{y:.4g}<extra></extra>",
     line: g === 2 ? { color: "#0d1b2a", width: 1, dash: "dot" } : undefined,
     marker: {
@@ -468,7 +471,12 @@ async function showEvaluation(id) {
           location.hash = `#/run/${run.path}::watch`;
         } catch (e) { toast(e.message, true); }
       } }, "Watch")),
-    rank >= 0 ? h("p", {}, h("button", { type: "button", class: "secondary", id: "export-go", onclick: () => doExport(String(rank)) }, "Export as policy")) : null,
+    rank >= 0 ? h("p", {},
+      h("label", {}, h("input", { type: "checkbox", id: "pick-validate", checked: chosenForValidation.has(rank), onchange: (ev) => {
+        if (ev.target.checked) chosenForValidation.add(rank); else chosenForValidation.delete(rank);
+        drawValidation();
+      } }), " validate this solution"), " ",
+      h("button", { type: "button", class: "secondary", id: "export-go", onclick: () => doExport(String(rank)) }, "Export as policy")) : null,
     h("div", { id: "export-result" }));
 }
 
@@ -478,6 +486,7 @@ function drawValidation() {
   const worlds = h("input", { name: "worlds", value: "50", size: 5, id: "validate-worlds" });
   const starts = h("select", { name: "starts", id: "validate-starts" }, ["known", "unknown", "all"].map((s) => h("option", { value: s }, s)));
   const top = h("input", { name: "top", value: "", size: 4, placeholder: "all" });
+  const picked = [...chosenForValidation].filter((k) => k < run.front.length).sort((a, b) => a - b);
   const tables = Object.entries(run.validations).map(([set, v]) => v.error ? h("p", { class: "error-text" }, v.error) :
     h("div", {}, h("h3", {}, `Validated on ${set} starts (${v.worlds_per_start} fresh worlds per start)`),
       h("table", { class: "validation-table" }, h("tr", {}, ["rank", "evaluation", "success", "95 % interval", "episodes"].map((c) => h("th", {}, c))),
@@ -486,10 +495,12 @@ function drawValidation() {
           h("td", { class: "num" }, pct(s.success_rate)), h("td", { class: "num" }, `${pct(s.interval[0])} – ${pct(s.interval[1])}`),
           h("td", { class: "num" }, s.episodes))))));
   fill(box, h("h3", {}, "Validate the front on fresh worlds"),
-    h("form", { class: "inline", id: "validate-form" }, h("label", {}, "worlds per start", worlds), h("label", {}, "starts", starts), h("label", {}, "first K solutions", top),
+    h("form", { class: "inline", id: "validate-form" }, h("label", {}, "worlds per start", worlds), h("label", {}, "starts", starts),
+      picked.length ? h("span", { id: "validate-picked" }, `solutions ${picked.join(", ")} (ticked on the front)`) : h("label", {}, "first K solutions", top),
       h("button", { type: "button", id: "validate-go", disabled: run.validating || !run.front.length, onclick: async () => {
         try {
-          await api("/api/validate", { run: run.path, worlds: worlds.value, starts: starts.value, top: top.value });
+          const which = picked.length ? { ranks: picked.join(",") } : { top: top.value };
+          await api("/api/validate", { run: run.path, worlds: worlds.value, starts: starts.value, ...which });
           toast("validation started: the table appears when it is done");
         } catch (e) { toast(e.message, true); }
       } }, run.validating ? "validating…" : "Validate")),

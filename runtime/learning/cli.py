@@ -411,12 +411,20 @@ def register_validate(sub: argparse._SubParsersAction) -> None:
         "`skilang pareto DIR` shows the validated rates.",
     )
     p.add_argument("dir", metavar="DIR", type=values.run_dir)
-    p.add_argument(
+    which = p.add_mutually_exclusive_group()
+    which.add_argument(
         "--top",
         type=values.count,
         default=None,
         metavar="K",
         help="validate the first K solutions by rank (default: the whole front)",
+    )
+    which.add_argument(
+        "--ranks",
+        type=values.ranks,
+        default=None,
+        metavar="K,K,...",
+        help="validate these solutions (ranks, as skilang pareto lists them)",
     )
     p.add_argument(
         "--worlds",
@@ -464,6 +472,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         report = validate(
             args.dir,
             top=args.top,
+            ranks=args.ranks,
             worlds=args.worlds,
             starts=args.starts,
             workers=args.workers,

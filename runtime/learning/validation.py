@@ -161,6 +161,7 @@ def validate(
     folder: Path,
     *,
     top: int | None = None,
+    ranks: list[int] | None = None,
     worlds: int = 10,
     starts: StartSet = "known",
     workers: int | None = None,
@@ -168,9 +169,10 @@ def validate(
     task_file: str | None = None,
 ) -> dict[str, Any]:
     """The validation report of the run in `folder` (not yet written: `write_validation`):
-    its first `top` front solutions (all: None), `worlds` fresh worlds from every start of
-    `starts`, seeded `seed` (None: derived_seed of the run's). `task_file` replaces the run's
-    (a task file that moved). Raises ValidateError for a run that cannot be validated."""
+    its first `top` front solutions (all: None) or those of `ranks`, on `worlds` fresh worlds
+    from every start of `starts`, seeded `seed` (None: derived_seed of the run's). `task_file`
+    replaces the run's (a task file that moved). Raises ValidateError for a run that cannot
+    be validated."""
     folder = Path(folder)
     if top is not None and top < 1:
         raise ValidateError(f"--top {top}: validate at least one solution (K >= 1)")
@@ -203,7 +205,15 @@ def validate(
     except ValueError as exc:
         raise ValidateError(str(exc)) from None
     _check_same_task(compiled, printable(task_file or settings.task_file), summary, sets)
-    chosen_sets = sets[:top] if top is not None else sets
+    if ranks is not None:
+        beyond = [k for k in ranks if k >= len(sets)]
+        if beyond or not ranks:
+            raise ValidateError(
+                f"--ranks: the front has solutions 0..{len(sets) - 1}, not {beyond or ranks}"
+            )
+        chosen_sets = [sets[k] for k in ranks]
+    else:
+        chosen_sets = sets[:top] if top is not None else sets
     used_seed = derived_seed(settings.seed) if seed is None else seed
     t0 = time.perf_counter()
     try:
