@@ -157,10 +157,11 @@ async def run_list(request: Request) -> Response:
     return _json({"runs": await _threaded(runs.list_runs, _root(request))})
 
 
-async def run_start(request: Request) -> Response:
-    form = await _body(request)
+async def _launched(request: Request, job: Any, *args: Any) -> Response:
+    """Runs a start or resume; its refusals become 400 (a field), 409 (busy) or 422 (the
+    learner ended at once, with its words)."""
     try:
-        folder = await _threaded(launch.start, _root(request), form)
+        folder = await _threaded(job, _root(request), *args)
     except launch.FormError as exc:
         raise ApiError(400, str(exc), exc.field) from None
     except launch.Busy as exc:
@@ -168,20 +169,15 @@ async def run_start(request: Request) -> Response:
     except RuntimeError as exc:
         raise ApiError(422, f"the learner stopped at once: {exc}") from None
     return _json({"run": _root(request).name_of(folder)}, 202)
+
+
+async def run_start(request: Request) -> Response:
+    return await _launched(request, launch.start, await _body(request))
 
 
 async def run_resume(request: Request) -> Response:
     form = await _body(request)
-    folder = _run_folder(request, form.get("run"))
-    try:
-        await _threaded(launch.resume, _root(request), folder, form)
-    except launch.FormError as exc:
-        raise ApiError(400, str(exc), exc.field) from None
-    except launch.Busy as exc:
-        raise ApiError(409, str(exc)) from None
-    except RuntimeError as exc:
-        raise ApiError(422, f"the learner stopped at once: {exc}") from None
-    return _json({"run": _root(request).name_of(folder)}, 202)
+    return await _launched(request, launch.resume, _run_folder(request, form.get("run")), form)
 
 
 async def run_stop(request: Request) -> Response:

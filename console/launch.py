@@ -115,7 +115,7 @@ def start(root: Root, form: dict[str, Any]) -> Path:
     return folder
 
 
-def resume(root: Root, folder: Path, form: dict[str, Any]) -> None:
+def resume(root: Root, folder: Path, form: dict[str, Any]) -> Path:
     """Resumes the run in `folder` (`evaluations` may raise its budget). Busy when a learner
     writes it or the console is starting one there."""
     if not is_run(folder):
@@ -135,6 +135,7 @@ def resume(root: Root, folder: Path, form: dict[str, Any]) -> None:
         failed = processes.wait_started(folder, pid)
     if failed is not None:
         raise RuntimeError(failed)
+    return folder
 
 
 VALIDATION = "validate"

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from skilang.console import processes
 from skilang.console.paths import Root
 from skilang.runtime.learning.evaluation import Evaluation
@@ -25,7 +24,7 @@ from skilang.runtime.learning.records import (
     RunSettings,
 )
 from skilang.runtime.learning.space import SearchSpace
-from skilang.runtime.learning.summary import front_of, hypervolume_curve, loss_matrix
+from skilang.runtime.learning.summary import front_of, hypervolume_curve
 from skilang.runtime.learning.validation import ValidateError, by_evaluation, read_validation
 
 from skilang.scenario import Scenario
@@ -287,13 +286,3 @@ def evaluation_detail(records: RunRecords, eid: int) -> dict[str, Any]:
         "worlds_detail": worlds,
         "per_start": {k: {"successes": a, "worlds": n} for k, (a, n) in per_start.items()},
     }
-
-
-def loss_bounds(records: RunRecords) -> list[list[float]]:
-    """Per objective the finite [min, max] over the run (axis ranges for the plots)."""
-    losses = loss_matrix(records.evaluations, records.scenario.objectives)
-    out = []
-    for column in losses.T if losses.size else []:
-        finite = column[np.isfinite(column)]
-        out.append([float(finite.min()), float(finite.max())] if finite.size else [0.0, 0.0])
-    return out

@@ -42,7 +42,7 @@ from pydantic import (
     StrictStr,
     ValidationError,
 )
-from skilang.runtime.learning.records import atomic_write, settings_error
+from skilang.runtime.learning.records import atomic_write, read_json_file, settings_error
 
 from skilang.diagnostics import printable
 from skilang.units import DIMENSIONLESS, UnitError, dim_name, parse_unit, si_dim
@@ -333,24 +333,7 @@ def read_policy(path: Path | str) -> PolicyDocument:
     PolicyError naming the file for one that is missing, unreadable, oversized, not JSON, of
     another format or version, or with a missing, unknown or malformed field."""
     where = printable(str(path))
-    file = Path(path)
-    try:
-        if not file.is_file():
-            raise PolicyError(
-                f"{where}: {'not a regular file' if file.exists() else 'no such file'}"
-            )
-        with file.open("rb") as f:
-            data = f.read(_MAX_BYTES + 1)
-    except OSError as exc:
-        raise PolicyError(f"{where}: cannot be read ({exc.strerror or exc})") from None
-    if len(data) > _MAX_BYTES:
-        raise PolicyError(f"{where}: larger than {_MAX_BYTES >> 20} MiB: not a policy file")
-    try:
-        document = json.loads(data.decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise PolicyError(f"{where}: not UTF-8 text ({exc.reason})") from None
-    except json.JSONDecodeError as exc:
-        raise PolicyError(f"{where}:{exc.lineno}:{exc.colno}: not JSON ({exc.msg})") from None
+    document = read_json_file(Path(path), _MAX_BYTES, PolicyError, "a policy file", where)
     return _model(document, where)
 
 

@@ -228,6 +228,30 @@ class RunLock:
             self._fd = None
 
 
+def read_json_file(
+    file: Path, limit: int, error: type[ValueError], what: str, shown: str | None = None
+) -> Any:
+    """The JSON document in `file`, read whole (at most `limit` bytes). Raises `error` with
+    one line naming the file (`shown`, else its path) for one that is not a regular file,
+    cannot be read, is larger (then it is not `what`), is not UTF-8 or not JSON."""
+    where = shown or str(file)
+    try:
+        if not file.is_file():
+            raise error(f"{where}: {'not a regular file' if file.exists() else 'no such file'}")
+        with file.open("rb") as f:
+            data = f.read(limit + 1)
+    except OSError as exc:
+        raise error(f"{where}: cannot be read ({_reason(exc)})") from None
+    if len(data) > limit:
+        raise error(f"{where}: larger than {limit >> 20} MiB: not {what}")
+    try:
+        return json.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise error(f"{where}: not UTF-8 text ({exc.reason})") from None
+    except json.JSONDecodeError as exc:
+        raise error(f"{where}:{exc.lineno}:{exc.colno}: {exc.msg}") from None
+
+
 def _reason(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
@@ -273,21 +297,7 @@ class RunDirectory:
         file = Path(path) / SETTINGS
         if not file.exists():
             raise RunDirectoryError(f"{path}: not a learning run directory (no {SETTINGS})")
-        if not file.is_file():
-            raise RunDirectoryError(f"{file}: not a regular file")
-        try:
-            with file.open("rb") as f:
-                data = f.read(_SETTINGS_MAX_BYTES + 1)
-        except OSError as exc:
-            raise RunDirectoryError(f"{file}: cannot read: {_reason(exc)}") from exc
-        if len(data) > _SETTINGS_MAX_BYTES:
-            raise RunDirectoryError(f"{file}: larger than 1 MiB: not a run's settings")
-        try:
-            document = json.loads(data.decode("utf-8"))
-        except UnicodeDecodeError as exc:
-            raise RunDirectoryError(f"{file}: not UTF-8 text ({exc.reason})") from exc
-        except json.JSONDecodeError as exc:
-            raise RunDirectoryError(f"{file}:{exc.lineno}:{exc.colno}: {exc.msg}") from exc
+        document = read_json_file(file, _SETTINGS_MAX_BYTES, RunDirectoryError, "a run's settings")
         if not isinstance(document, dict):
             raise RunDirectoryError(f"{file}: not a JSON object")
         try:
