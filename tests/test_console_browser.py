@@ -244,4 +244,6 @@ def test_a_ticked_solution_is_validated_with_its_interval(
         240,
     )
     assert any("–" in c and "%" in c for c in cells)  # the 95 % interval
+    assert browser.find_element("id", "validate-worlds").get_attribute("value") == "2"
+    browser.execute_script("document.querySelector('#validation').scrollIntoView()")
     shot(browser, shots, "validation")

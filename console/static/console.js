@@ -365,7 +365,7 @@ function progressView() {
 
 function evaluationsTable(list) {
   const names = run.objectives.map((o) => o.name);
-  return h("table", {}, h("tr", {}, ["id", ...names, "success", "feasible"].map((c) => h("th", {}, c))),
+  return h("table", {}, h("tr", {}, ["id", ...names, "success", "feasible"].map((c, k) => h("th", { class: k && k <= names.length + 1 ? "num" : "" }, c))),
     list.map((e) => h("tr", {}, h("td", {}, e.id), names.map((n) => h("td", { class: "num" }, num(e.objectives[n]))),
       h("td", { class: "num" }, pct(e.success_rate)), h("td", {}, e.feasible ? "yes" : "no"))));
 }
@@ -483,9 +483,12 @@ async function showEvaluation(id) {
 function drawValidation() {
   const box = $("#validation");
   if (!box) return;
-  const worlds = h("input", { name: "worlds", value: "50", size: 5, id: "validate-worlds" });
-  const starts = h("select", { name: "starts", id: "validate-starts" }, ["known", "unknown", "all"].map((s) => h("option", { value: s }, s)));
-  const top = h("input", { name: "top", value: "", size: 4, placeholder: "all" });
+  // live updates redraw this box: what the operator typed stays
+  const was = (id, fallback) => ($(`#${id}`) ? $(`#${id}`).value : fallback);
+  const worlds = h("input", { name: "worlds", value: was("validate-worlds", "50"), size: 5, id: "validate-worlds" });
+  const set = was("validate-starts", "known");
+  const starts = h("select", { name: "starts", id: "validate-starts" }, ["known", "unknown", "all"].map((s) => h("option", { value: s, selected: s === set }, s)));
+  const top = h("input", { name: "top", value: was("validate-top", ""), size: 4, placeholder: "all", id: "validate-top" });
   const picked = [...chosenForValidation].filter((k) => k < run.front.length).sort((a, b) => a - b);
   const tables = Object.entries(run.validations).map(([set, v]) => v.error ? h("p", { class: "error-text" }, v.error) :
     h("div", {}, h("h3", {}, `Validated on ${set} starts (${v.worlds_per_start} fresh worlds per start)`),
