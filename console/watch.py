@@ -16,6 +16,7 @@ from skilang.console import processes
 from skilang.console.paths import Root
 from skilang.console.runs import RunRecords, read_records
 from skilang.runtime import cli_values
+from skilang.runtime.learning.validation import ValidateError, run_task
 
 WATCH = "watch"
 VIDEO = "video.webm"
@@ -33,6 +34,10 @@ def start(root: Root, run: Path, form: dict[str, Any]) -> Path:
     the world), `start` (a start configuration, or none: drawn from the known ones), `camera`
     (tool or overview). ValueError with the field and reason for a bad form."""
     records: RunRecords = read_records(run)
+    try:  # the task as the run learned it: an edited task would show something else
+        run_task(records.settings, run, None)
+    except ValidateError as exc:
+        raise ValueError(f"run: {exc}") from None
     try:
         eid = int(str(form.get("id")))
     except ValueError:

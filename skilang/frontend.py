@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -38,3 +39,26 @@ def check_file(
     return CheckResult(
         task=task, diagnostics=bag.sorted(), sources=program.sources, program=program
     )
+
+
+#: The prefix of `task_hash`'s value: the digest it is.
+HASH_PREFIX = "sha256:"
+
+
+def task_hash(check: CheckResult) -> str:
+    """`sha256:<hex>` of the task's sources: every module the task loads (its `use`s,
+    transitively, the standard library's included), in load order (imports first, the task
+    file last), each as its UTF-8 length and bytes. The texts are the ones the check read (a
+    BOM dropped), so the hash names what was compiled; paths do not enter it, so a task moved
+    or run from another folder keeps its hash, while any edit of any module (a comment too)
+    changes it. What run.json, policy files and the console compare. ValueError when a
+    module's text is not at hand (a partial task is never hashed)."""
+    digest = hashlib.sha256(b"skilang-task-sources-1\n")
+    for module in check.program.modules:
+        text = check.sources.text(module.path)
+        if text is None:
+            raise ValueError(f"{module.path}: its source is not available")
+        data = text.encode("utf-8", "surrogatepass")
+        digest.update(f"{len(data)}\n".encode())
+        digest.update(data)
+    return HASH_PREFIX + digest.hexdigest()

@@ -17,9 +17,10 @@ gets a Parse error (-32700), one that is no JSON-RPC message an Invalid request 
 bad parameters Invalid params (-32602), a request before `initialize` -32002, and a wrong
 `Content-Length` costs that message only: the stream is resynchronised at the next header.
 
-Checks run off the event loop (`Checker`): debounced after a change, one at a time per
-document on a few worker threads, and a check whose text has been replaced is cancelled, so
-hover, completion and the other documents answer while a large document is checked.
+Checks run off the event loop (`Checker`): at once after a change when the document's last
+check was quick, else debounced; one at a time per document on a few worker threads, and a
+check whose text has been replaced is cancelled, so hover, completion and the other documents
+answer while a large document is checked. Diagnostics carry the version they were computed for.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import queue
 import re
 import sys
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -612,10 +614,13 @@ def _pause_gc(pause: bool) -> None:
 class Checker:
     """Checks documents on worker threads. All methods but `_work` run on the event loop.
 
-    A change waits `debounce_s` for the next one; each document has at most one check running
-    and one text waiting; a result is delivered only when its text is still the latest, and
-    a running check whose text was replaced is interrupted (an asynchronous `_Cancelled` in
-    its thread, which only a running check can receive)."""
+    A change is checked at once when the document's last check took less than `instant_s`
+    (a check that quick costs less than the wait, and is usually done before the next
+    keystroke), else it waits `debounce_s` for the next change (a slow check started at every
+    keystroke would mostly be cancelled). Each document has at most one check running and one
+    text waiting; a result is delivered only when its text is still the latest, and a running
+    check whose text was replaced is interrupted (an asynchronous `_Cancelled` in its thread,
+    which only a running check can receive)."""
 
     def __init__(
         self,
@@ -624,11 +629,14 @@ class Checker:
         report: Callable[[str, lsp.MessageType], None],
         debounce_s: float = 0.2,
         workers: int = 2,
+        instant_s: float = 0.1,
     ) -> None:
         self.loop = loop
         self.deliver = deliver
         self.report = report
         self.debounce_s = debounce_s
+        self.instant_s = instant_s
+        self.cost: dict[str, float] = {}  # uri -> seconds its last finished check took
         self.seq: dict[str, int] = {}
         self.waiting: dict[str, tuple[int, str, str]] = {}
         self.timers: dict[str, asyncio.TimerHandle] = {}
@@ -649,13 +657,15 @@ class Checker:
             timer.cancel()
         if uri in self.running:
             self._cancel(uri, self.running[uri])
+        quick = self.cost.get(uri, float("inf")) < self.instant_s
         self.timers[uri] = self.loop.call_later(
-            0 if immediate else self.debounce_s, self._start, uri
+            0 if immediate or quick else self.debounce_s, self._start, uri
         )
 
     def close(self, uri: str) -> None:
         self.seq[uri] = self.seq.get(uri, 0) + 1  # whatever runs now is stale
         self.waiting.pop(uri, None)
+        self.cost.pop(uri, None)
         timer = self.timers.pop(uri, None)
         if timer is not None:
             timer.cancel()
@@ -686,9 +696,13 @@ class Checker:
                         lsp.MessageType.Log,
                     )
 
-    def _finished(self, uri: str, seq: int, doc: Document | None, error: str | None) -> None:
+    def _finished(
+        self, uri: str, seq: int, doc: Document | None, error: str | None, seconds: float
+    ) -> None:
         if self.running.get(uri) == seq:
             del self.running[uri]
+        if doc is not None:
+            self.cost[uri] = seconds
         if error is not None:
             self.report(error, lsp.MessageType.Error)
         elif doc is not None and self.seq.get(uri) == seq:
@@ -703,6 +717,7 @@ class Checker:
             doc: Document | None = None
             error: str | None = None
             _pause_gc(True)
+            start = time.perf_counter()
             try:
                 with self._lock:
                     self._current[me] = (uri, seq)
@@ -725,7 +740,8 @@ class Checker:
                 error = f"skilang: checking {uri} failed: {type(exc).__name__}: {exc}"
             finally:
                 _pause_gc(False)
-            self.loop.call_soon_threadsafe(self._finished, uri, seq, doc, error)
+            seconds = time.perf_counter() - start
+            self.loop.call_soon_threadsafe(self._finished, uri, seq, doc, error, seconds)
 
 
 # ---- the server -----------------------------------------------------------------------------
@@ -785,11 +801,16 @@ class SkilangServer(LanguageServer):
             if gone not in self.docs:
                 pubs[gone] = []
         self.published[uri] = modules
+        # A check is delivered only while its text is the latest (`Checker._finished`), so
+        # the open document's current version is the one checked.
+        version = self.workspace.get_text_document(uri).version
         for target, diagnostics in pubs.items():
             if target != uri and target in self.docs:
                 continue  # an open module shows its own check
             self.text_document_publish_diagnostics(
-                lsp.PublishDiagnosticsParams(uri=target, diagnostics=diagnostics)
+                lsp.PublishDiagnosticsParams(
+                    uri=target, diagnostics=diagnostics, version=version if target == uri else None
+                )
             )
 
     def forget(self, uri: str) -> None:

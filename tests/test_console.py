@@ -280,3 +280,25 @@ def test_the_validation_form_is_checked(
     r = client.post("/api/validate", json={"run": "runs/r", **form})
     assert r.status_code == 400, r.text
     assert r.json()["field"] == field
+
+
+@pytest.mark.slow
+def test_a_task_edited_since_the_run_is_refused_by_validate_export_and_watch(
+    served: Path, client: TestClient
+) -> None:
+    task = served / "tasks" / "peg.sk"
+    out = served / "runs" / "edited"
+    made = skilang(
+        "learn", str(task), "--out", str(out), "--quiet", "--evaluations", "2", "--worlds",
+        "1", "--episode", "1", "--optimizer", "random",
+    )  # fmt: skip
+    assert made.returncode == 0, made.stderr
+    recorded = json.loads((out / "run.json").read_text())["task_hash"]
+    assert recorded.startswith("sha256:")
+    task.write_text(task.read_text() + "// edited after the run\n")
+    for args in (("validate", str(out), "--worlds", "1"), ("export", f"{out}#0")):
+        r = skilang(*args)
+        assert r.returncode == 1 and "changed since the run" in r.stderr, r.stderr
+        assert recorded in r.stderr
+    r = client.post("/api/watch", json={"run": "runs/edited", "id": 0})
+    assert r.status_code == 400 and "changed since the run" in r.json()["error"]

@@ -1,5 +1,5 @@
-"""The VS Code extension's TextMate grammar, tokenised by a TextMate engine
-(textmate-grammar-python; npm's vscode-textmate is not reachable from the build machines)."""
+"""The VS Code extension's TextMate grammar, tokenised by a TextMate engine in Python
+(textmate-grammar-python); tests/test_vscode_engine.py runs VS Code's own engine on it."""
 
 from __future__ import annotations
 
@@ -47,7 +47,11 @@ def test_extension_manifest_wires_grammar_language_and_server() -> None:
 @pytest.mark.parametrize("path", TASKS, ids=lambda p: p.name)
 def test_example_tasks_tokenise_with_the_right_scopes(parser: LanguageParser, path: Path) -> None:
     text = path.read_text()
-    found = scopes(parser, text)
+    check_task_scopes(text, scopes(parser, text))
+
+
+def check_task_scopes(text: str, found: dict[tuple[int, str], list[str]]) -> None:
+    """The scopes of an example task, from either engine (tests/test_vscode_engine.py too)."""
     lines = text.splitlines()
     for i, line in enumerate(lines):
         stripped = line.strip()
@@ -60,17 +64,23 @@ def test_example_tasks_tokenise_with_the_right_scopes(parser: LanguageParser, pa
     assert any("variable.other.object.skilang" in s for s in found.values())
 
 
+SNIPPET = (
+    "world {\n"
+    "    box: HoleBox { pose (0.55, 0.0, 0.30) m, hole_radius 7.5 mm }  // a box\n"
+    "}\n"
+    "learn {\n"
+    "    episode 18 s\n"
+    "    objective force minimize { applied_wrench weight 10 }\n"
+    "}\n"
+)
+
+
 def test_numbers_units_names_and_comments(parser: LanguageParser) -> None:
-    text = (
-        "world {\n"
-        "    box: HoleBox { pose (0.55, 0.0, 0.30) m, hole_radius 7.5 mm }  // a box\n"
-        "}\n"
-        "learn {\n"
-        "    episode 18 s\n"
-        "    objective force minimize { applied_wrench weight 10 }\n"
-        "}\n"
-    )
-    s = scopes(parser, text)
+    check_snippet_scopes(scopes(parser, SNIPPET))
+
+
+def check_snippet_scopes(s: dict[tuple[int, str], list[str]]) -> None:
+    """The scopes of SNIPPET, from either engine (tests/test_vscode_engine.py too)."""
     assert "keyword.control.skilang" in s[(0, "world")]
     assert "variable.other.object.skilang" in s[(1, "box")]
     assert "entity.name.type.skilang" in s[(1, "HoleBox")]

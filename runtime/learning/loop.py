@@ -58,6 +58,7 @@ from skilang.runtime.learning.summary import (
 from skilang.runtime.runner import RunError, check_runnable
 
 from skilang.compiler import CompileResult, compile_file, write_outputs
+from skilang.frontend import task_hash
 from skilang.scenario import Scenario
 
 
@@ -173,6 +174,7 @@ def learn(
                     executor=executor or "local",
                     address=address,
                     require_success=getattr(spec, "require_success", None),
+                    task_hash=task_hash(compiled.check),
                 )
             except ValidationError as exc:
                 raise LearnError(settings_error("the run's settings", exc)) from exc

@@ -25,7 +25,6 @@ compiled).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from dataclasses import dataclass, field
@@ -45,19 +44,17 @@ from pydantic import (
 from skilang.runtime.learning.records import atomic_write, read_json_file, settings_error
 
 from skilang.diagnostics import printable
+from skilang.frontend import task_hash
 from skilang.units import DIMENSIONLESS, UnitError, dim_name, parse_unit, si_dim
 
 if TYPE_CHECKING:
     from skilang.runtime.learning.assessment import ParameterSet
 
     from skilang.compiler import CompileResult
-    from skilang.frontend import CheckResult
     from skilang.scenario import LearnableParameter
 
 FORMAT = "skilang-policy"
 VERSION = 1
-#: The prefix of `task_hash`'s value: the digest it is.
-HASH_PREFIX = "sha256:"
 _MAX_BYTES = 1 << 20
 #: The unit `shown` uses for an SI unit whose values read badly in it (0.012 m, 0.5236 rad).
 _READABLE = {"m": "mm", "m/s": "mm/s", "rad": "deg", "rad/s": "deg/s"}
@@ -67,27 +64,6 @@ _SHOWN_RTOL = 1e-5
 
 class PolicyError(ValueError):
     """A policy that cannot be exported, read or run: one line naming the file and why."""
-
-
-# ---- the task's content hash ----------------------------------------------------------------
-
-
-def task_hash(check: CheckResult) -> str:
-    """`sha256:<hex>` of the task's sources: every module the task loads (its `use`s,
-    transitively, the standard library's included), in load order (imports first, the task
-    file last), each as its UTF-8 length and bytes. The texts are the ones the check read (a
-    BOM dropped), so the hash names what was compiled; paths do not enter it, so a task moved
-    or run from another folder keeps its hash, while any edit of any module (a comment too)
-    changes it."""
-    digest = hashlib.sha256(b"skilang-task-sources-1\n")
-    for module in check.program.modules:
-        text = check.sources.text(module.path)
-        if text is None:  # a loaded module is always in the cache; never hash a partial task
-            raise PolicyError(f"{printable(module.path)}: its source is not available")
-        data = text.encode("utf-8", "surrogatepass")
-        digest.update(f"{len(data)}\n".encode())
-        digest.update(data)
-    return HASH_PREFIX + digest.hexdigest()
 
 
 # ---- values with units ----------------------------------------------------------------------
@@ -209,8 +185,8 @@ def export_solution(
     from skilang.runtime.learning.records import RunDirectory
     from skilang.runtime.learning.validation import (
         _check_same_task,
-        _compiled,
         front_validations,
+        run_task,
     )
 
     folder = Path(run_dir)
@@ -220,7 +196,7 @@ def export_solution(
     settings = RunDirectory.read_settings(folder)
     summary = read_summary(folder)
     (pset,) = policy_sets(f"{folder}#{which}", option="export")
-    compiled = _compiled(settings, folder, task_file)
+    compiled = run_task(settings, folder, task_file)
     assert compiled.scenario is not None and compiled.task is not None
     _check_same_task(compiled, printable(task_file or settings.task_file), summary, [pset])
     evaluation = int(pset.source["evaluation"])

@@ -104,6 +104,9 @@ class RunSettings(BaseModel):
     recorded: Annotated[StrictInt, Field(ge=0)] = 0
     # the learn block's `require success >= X` (a fraction) the run was started with
     require_success: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] | None = None
+    # the task's content hash when the run started (skilang.frontend.task_hash): a task edited
+    # since is refused by validate, export and the console's watch (older runs: None)
+    task_hash: Annotated[StrictStr, Field(pattern=r"^sha256:[0-9a-f]{64}$")] | None = None
 
     @field_validator("optimizer")
     @classmethod

@@ -44,6 +44,7 @@ from skilang.runtime.world import StartSet
 
 from skilang.compiler import CompileResult, compile_file
 from skilang.diagnostics import printable, render_text
+from skilang.frontend import task_hash
 
 #: The 97.5 % quantile of the standard normal: the z of a two-sided 95 % interval.
 Z95 = 1.959963984540054
@@ -115,7 +116,10 @@ def front_ids(folder: Path) -> list[int]:
     return ids
 
 
-def _compiled(settings: RunSettings, folder: Path, task_file: str | None) -> CompileResult:
+def run_task(settings: RunSettings, folder: Path, task_file: str | None) -> CompileResult:
+    """The run's task compiled from run.json's task file (`task_file` where it moved).
+    ValidateError when it is gone, does not compile, or is not the task the run learned on
+    (its content hash, for runs that recorded one)."""
     given = task_file is not None
     path = task_file if task_file is not None else settings.task_file
     shown = printable(path)
@@ -131,6 +135,12 @@ def _compiled(settings: RunSettings, folder: Path, task_file: str | None) -> Com
         first = next((d for d in compiled.diagnostics if d.severity == "error"), None)
         line = render_text(first, compiled.sources).splitlines()[0] if first else shown
         raise ValidateError(f"the run's task does not compile: {line}")
+    if settings.task_hash is not None and task_hash(compiled.check) != settings.task_hash:
+        raise ValidateError(
+            f"{shown} changed since the run (content hash {task_hash(compiled.check)}, the "
+            f"run's {settings.task_hash}): its solutions were learned on another task; give "
+            "the run's own version with --task FILE"
+        )
     return compiled
 
 
@@ -198,7 +208,7 @@ def validate(
             f"--seed {seed} is the run's own seed: its worlds are the ones it learned on; give "
             "another (default: one derived from it)"
         )
-    compiled = _compiled(settings, folder, task_file)
+    compiled = run_task(settings, folder, task_file)
     assert compiled.scenario is not None and compiled.task is not None
     try:
         sets = policy_sets(f"{folder}#all")

@@ -8,7 +8,10 @@ Action). Ports are attributes: objects and fixed parameter values are
 literals, learnable parameters `{skill.param}` blackboard references, or, when the tree is
 exported with learned values (`skilang export --xml`), those values as literals (SI numbers).
 BT.CPP rejects unknown IDs and undeclared ports, so a `<TreeNodesModel>` declares every leaf ID
-with every port it uses.
+with every port it uses and the port's C++ type as BT.CPP writes it (`double` for a real, `int`,
+`std::string` for objects, choices and condition lists), so that a program registering nodes
+from the model gets typed ports and BT.CPP checks the literals against them
+(tests/test_btcpp.py).
 
 Conditions and atoms are written as in the task language (`not at(arm, home)`, `x != y`),
 several separated by `; `. The document is well-formed XML for every tree of a checked task:
@@ -142,7 +145,7 @@ def port_name_problem(name: str) -> str | None:
     return None
 
 
-_Ports = dict[str, str]  # port name -> description, in first-use order
+_Ports = dict[str, tuple[str, str]]  # port name -> (C++ type, description), first-use order
 #: Learned values by blackboard key (`skill.param`), SI units.
 Values = Mapping[str, int | float | str]
 
@@ -214,8 +217,9 @@ def btcpp_element(spec: TreeSpec, values: Values | None = None) -> ET.Element:
     for node_id in sorted(models):
         category, ports = models[node_id]
         element = _element(nodes_model, category, {"ID": node_id})
-        for port, description in ports.items():
-            _element(element, "input_port", {"name": port}).text = _xml_text(description)
+        for port, (type_, description) in ports.items():
+            port_element = _element(element, "input_port", {"name": port, "type": type_})
+            port_element.text = _xml_text(description)
     return root
 
 
@@ -256,7 +260,19 @@ def _append(
     _element(parent, node_id, attributes)
     known = models.setdefault(node_id, (category, {}))[1]
     for port, (_value, description) in ports.items():
-        known.setdefault(port, description)
+        known.setdefault(port, (_port_type(node, port), description))
+
+
+#: The C++ type of a skill parameter's port, by parameter type (objects are names: strings).
+_PORT_TYPES = {"real": "double", "int": "int", "choice": "std::string"}
+
+
+def _port_type(node: _Leaf, port: str) -> str:
+    if isinstance(node, RunSkillNode):
+        for p in node.parameters:
+            if p.name == port:
+                return _PORT_TYPES[p.type]
+    return "std::string"
 
 
 def _composite_tag(node: _Composite) -> str:
