@@ -525,3 +525,34 @@ def test_framer_recovers_every_well_framed_message(
     assert good == [b for i, b in enumerate(bodies) if i != bad]
     if bad < len(bodies) - 1:
         assert any(isinstance(e, FrameError) for e in out)
+
+
+def test_a_quick_check_runs_at_once_and_a_slow_one_waits_for_a_pause() -> None:
+    """`Checker`: a change is checked without the debounce when the document's last check
+    took less than `instant_s` (benchmarks/lsp_bench.py: the per-keystroke latency)."""
+    from skilang.lsp import Checker, Document
+
+    path = str(ROOT / "tasks" / "gripper.sk")
+    text = Path(path).read_text()
+
+    async def changed(instant_s: float, wait_s: float) -> Document | None:
+        delivered: asyncio.Queue[Document] = asyncio.Queue()
+        checker = Checker(
+            asyncio.get_running_loop(),
+            lambda uri, doc: delivered.put_nowait(doc),
+            lambda message, kind: None,
+            debounce_s=60.0,
+            workers=1,
+            instant_s=instant_s,
+        )
+        checker.change("file:///t.sk", path, text, immediate=True)  # an open: at once
+        assert (await asyncio.wait_for(delivered.get(), 60)).text == text
+        checker.change("file:///t.sk", path, text + "\n")
+        try:
+            return await asyncio.wait_for(delivered.get(), wait_s)
+        except TimeoutError:
+            return None
+
+    quick = asyncio.run(changed(instant_s=60.0, wait_s=30.0))
+    assert quick is not None and quick.text == text + "\n"  # long before the 60 s debounce
+    assert asyncio.run(changed(instant_s=0.0, wait_s=0.5)) is None  # debounced

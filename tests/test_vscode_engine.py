@@ -154,10 +154,13 @@ def test_the_two_engines_agree_on_every_token(
         edges = [0] + [e for _, e in spans]
         assert [s for s, _ in spans] == edges[:-1] and edges[-1] == len(line), (n, line)
     theirs = python_tokens(parser, text)
-    differ = [(a, b, lines[(a or b)[0]]) for a, b in zip(ours, theirs, strict=False) if a != b] + (
-        [("count", len(ours), len(theirs))] if len(ours) != len(theirs) else []
-    )
-    assert not differ, f"{name}: vscode-textmate vs Python engine differ: {differ[:5]}"
+    if ours != theirs:
+        pairs = enumerate(zip(ours, theirs, strict=False))
+        at = next((i for i, (a, b) in pairs if a != b), min(len(ours), len(theirs)))
+        pytest.fail(
+            f"{name}: the engines part at token {at}: "
+            f"vscode-textmate {ours[at : at + 3]}, Python {theirs[at : at + 3]}"
+        )
 
 
 @pytest.mark.parametrize("path", TASKS, ids=lambda p: p.name)

@@ -20,13 +20,10 @@ if(SKILANG_BTCPP_SOURCE)
     set(BTCPP_SQLITE_LOGGING OFF CACHE BOOL "" FORCE)
     set(BTCPP_BUILD_TOOLS OFF CACHE BOOL "" FORCE)
     add_subdirectory(${SKILANG_BTCPP_SOURCE} behaviortree_cpp EXCLUDE_FROM_ALL)
-    # The harness reads the <TreeNodesModel> itself, with the XML parser BT.CPP vendors.
-    set(SKILANG_TINYXML2 tinyxml2::tinyxml2)
 else()
-    find_package(behaviortree_cpp 4 REQUIRED)
-    find_package(tinyxml2 REQUIRED)
-    set(SKILANG_TINYXML2 tinyxml2::tinyxml2)
+    # BT.CPP installs no version file; harness.cpp asserts version 4 when it is compiled.
+    find_package(behaviortree_cpp REQUIRED)
 endif()
 
 add_executable(btcpp_harness harness.cpp)
-target_link_libraries(btcpp_harness PRIVATE BT::behaviortree_cpp ${SKILANG_TINYXML2})
+target_link_libraries(btcpp_harness PRIVATE BT::behaviortree_cpp)

@@ -33,7 +33,10 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 _CONFIG = "behaviortree_cppConfig.cmake"
 #: Where an install keeps its CMake package: lib/cmake (plain CMake), share (ROS 2 / ament).
-_CONFIG_GLOBS = (f"lib*/cmake/behaviortree_cpp/{_CONFIG}", f"share/behaviortree_cpp/cmake/{_CONFIG}")
+_CONFIG_GLOBS = (
+    f"lib*/cmake/behaviortree_cpp/{_CONFIG}",
+    f"share/behaviortree_cpp/cmake/{_CONFIG}",
+)
 
 
 class Unavailable(RuntimeError):
@@ -195,7 +198,11 @@ def _extract(archive: Path, target: Path) -> Path:
         shutil.rmtree(target, ignore_errors=True)
         partial.mkdir(parents=True)
         with tarfile.open(archive) as tar:
-            tar.extractall(partial, filter="data")
+            # Extraction filters came with Python 3.11.4; Debian 12 ships 3.11.2.
+            if hasattr(tarfile, "data_filter"):
+                tar.extractall(partial, filter="data")
+            else:
+                tar.extractall(partial)  # the archive is the vendored one or the user's own
         partial.rename(target)
         done.write_text(archive.name + "\n")
     tops = [p for p in target.iterdir() if p.is_dir()]
@@ -217,11 +224,16 @@ def _run(command: list[str], verbose: bool) -> str:
 
 
 def main() -> int:
-    """`python3 tests/btcpp/build.py [-v]`: build (or find) the harness, print its path."""
+    """`python3 tests/btcpp/build.py [-v] [--optional]`: build (or find) the harness and print
+    its path. `--optional`: where BT.CPP or the tools are missing, say so and exit 0 (the
+    tests then skip with the same reason)."""
     verbose = "-v" in sys.argv[1:]
     try:
         harness = build(verbose)
     except Unavailable as exc:
+        if "--optional" in sys.argv[1:]:
+            print(f"BehaviorTree.CPP harness not built (its tests will skip): {exc}")
+            return 0
         print(f"error: BehaviorTree.CPP harness not built: {exc}", file=sys.stderr)
         return 1
     except BuildFailed as exc:

@@ -25,6 +25,7 @@
 // lists every leaf tick in order. Exit 1 with "error: ..." on stderr when BT.CPP refuses the
 // document or a tick fails, 2 on bad usage.
 #include <algorithm>
+#include <cctype>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -36,7 +37,13 @@
 
 #include "behaviortree_cpp/bt_factory.h"
 #include "behaviortree_cpp/contrib/json.hpp"
-#include "tinyxml2.h"
+
+// Built as a subproject, BT.CPP's version string is the top project's (empty).
+#ifdef BTCPP_LIBRARY_VERSION
+static_assert(BTCPP_LIBRARY_VERSION[0] == '\0' ||
+                  (BTCPP_LIBRARY_VERSION[0] == '4' && BTCPP_LIBRARY_VERSION[1] == '.'),
+              "the harness is written for BehaviorTree.CPP 4");
+#endif
 
 using Json = nlohmann::ordered_json;
 
@@ -315,40 +322,218 @@ std::string readFile(const std::string& path)
   return text.str();
 }
 
+// A reader of the XML tags, just enough for the <TreeNodesModel> that skilang writes (elements,
+// attributes, character references, comments, the declaration). The harness does not link an
+// XML library: an installed BT.CPP may carry its own tinyxml2 (the vendored one, exported from
+// its shared library), which a second copy with other headers would clash with. BT.CPP parses
+// the whole document itself when it builds the tree.
+struct Tag
+{
+  std::string name;
+  std::map<std::string, std::string> attributes;
+  bool closing = false;       // </name>
+  bool self_closing = false;  // <name/>
+  int line = 1;
+  std::string text_before;  // character data between the previous tag and this one
+};
+
+class TagReader
+{
+public:
+  explicit TagReader(const std::string& xml) : xml_(xml)
+  {}
+
+  bool next(Tag& tag)
+  {
+    tag = Tag();
+    while(true)
+    {
+      const size_t lt = xml_.find('<', pos_);
+      if(lt == std::string::npos)
+        return false;
+      tag.text_before += decode(xml_.substr(pos_, lt - pos_));
+      advance(lt);
+      if(xml_.compare(pos_, 4, "<!--") == 0)
+      {
+        advance(expect("-->", pos_) + 3);
+        continue;
+      }
+      if(xml_.compare(pos_, 2, "<?") == 0)
+      {
+        advance(expect("?>", pos_) + 2);
+        continue;
+      }
+      break;
+    }
+    tag.line = line_;
+    const size_t gt = expect(">", pos_);
+    std::string body = xml_.substr(pos_ + 1, gt - pos_ - 1);
+    advance(gt + 1);
+    if(!body.empty() && body.front() == '/')
+    {
+      tag.closing = true;
+      body.erase(0, 1);
+    }
+    if(!body.empty() && body.back() == '/')
+    {
+      tag.self_closing = true;
+      body.pop_back();
+    }
+    size_t i = 0;
+    auto skipSpace = [&] {
+      while(i < body.size() && std::isspace(static_cast<unsigned char>(body[i])))
+        ++i;
+    };
+    auto word = [&] {
+      const size_t from = i;
+      while(i < body.size() && !std::isspace(static_cast<unsigned char>(body[i])) &&
+            body[i] != '=')
+        ++i;
+      return body.substr(from, i - from);
+    };
+    tag.name = word();
+    while(skipSpace(), i < body.size())
+    {
+      const std::string key = word();
+      skipSpace();
+      if(i >= body.size() || body[i] != '=')
+        throw error("attribute '" + key + "' of <" + tag.name + "> has no value");
+      ++i;
+      skipSpace();
+      const char quote = i < body.size() ? body[i] : '\0';
+      const size_t close = quote == '"' || quote == '\'' ? body.find(quote, i + 1) : std::string::npos;
+      if(close == std::string::npos)
+        throw error("attribute '" + key + "' of <" + tag.name + "> is not quoted");
+      tag.attributes[key] = decode(body.substr(i + 1, close - i - 1));
+      i = close + 1;
+    }
+    return true;
+  }
+
+  BT::RuntimeError error(const std::string& what) const
+  {
+    return BT::RuntimeError("<TreeNodesModel> line ", std::to_string(line_), ": ", what);
+  }
+
+private:
+  size_t expect(const char* what, size_t from) const
+  {
+    const size_t at = xml_.find(what, from);
+    if(at == std::string::npos)
+      throw error(std::string("no '") + what + "' closes this markup");
+    return at;
+  }
+
+  void advance(size_t to)
+  {
+    line_ += static_cast<int>(std::count(xml_.begin() + pos_, xml_.begin() + to, '\n'));
+    pos_ = to;
+  }
+
+  static void appendUtf8(std::string& out, unsigned long code)
+  {
+    if(code < 0x80)
+      out += static_cast<char>(code);
+    else if(code < 0x800)
+    {
+      out += static_cast<char>(0xC0 | (code >> 6));
+      out += static_cast<char>(0x80 | (code & 0x3F));
+    }
+    else if(code < 0x10000)
+    {
+      out += static_cast<char>(0xE0 | (code >> 12));
+      out += static_cast<char>(0x80 | ((code >> 6) & 0x3F));
+      out += static_cast<char>(0x80 | (code & 0x3F));
+    }
+    else
+    {
+      out += static_cast<char>(0xF0 | (code >> 18));
+      out += static_cast<char>(0x80 | ((code >> 12) & 0x3F));
+      out += static_cast<char>(0x80 | ((code >> 6) & 0x3F));
+      out += static_cast<char>(0x80 | (code & 0x3F));
+    }
+  }
+
+  std::string decode(const std::string& raw) const
+  {
+    static const std::map<std::string, char> named = {
+      { "lt", '<' }, { "gt", '>' }, { "amp", '&' }, { "quot", '"' }, { "apos", '\'' }
+    };
+    std::string out;
+    for(size_t i = 0; i < raw.size(); ++i)
+    {
+      if(raw[i] != '&')
+      {
+        out += raw[i];
+        continue;
+      }
+      const size_t semi = raw.find(';', i);
+      if(semi == std::string::npos)
+        throw error("an '&' that starts no reference");
+      const std::string ref = raw.substr(i + 1, semi - i - 1);
+      if(!ref.empty() && ref[0] == '#')
+      {
+        const bool hex = ref.size() > 1 && (ref[1] == 'x' || ref[1] == 'X');
+        appendUtf8(out, std::stoul(ref.substr(hex ? 2 : 1), nullptr, hex ? 16 : 10));
+      }
+      else if(auto it = named.find(ref); it != named.end())
+        out += it->second;
+      else
+        throw error("unknown reference &" + ref + ";");
+      i = semi;
+    }
+    return out;
+  }
+
+  const std::string& xml_;
+  size_t pos_ = 0;
+  int line_ = 1;
+};
+
 // The node models of the document's <TreeNodesModel> (BT.CPP itself reads only the SubTree
 // models from it: the node classes are the program's, here generic ones).
 std::vector<NodeModel> readModels(const std::string& xml)
 {
-  tinyxml2::XMLDocument doc;
-  if(doc.Parse(xml.c_str(), xml.size()) != tinyxml2::XML_SUCCESS)
-    throw BT::RuntimeError("XML: ", doc.ErrorStr());
-  const auto* root = doc.RootElement();
-  const auto* models = root == nullptr ? nullptr : root->FirstChildElement("TreeNodesModel");
-  if(models == nullptr)
+  TagReader reader(xml);
+  Tag tag;
+  while(reader.next(tag) && !(tag.name == "TreeNodesModel" && !tag.closing))
+  {
+  }
+  if(tag.name != "TreeNodesModel")
     throw BT::RuntimeError("the document has no <TreeNodesModel>");
   std::vector<NodeModel> out;
-  for(const auto* e = models->FirstChildElement(); e != nullptr; e = e->NextSiblingElement())
+  if(tag.self_closing)
+    return out;
+  while(reader.next(tag) && !(tag.closing && tag.name == "TreeNodesModel"))
   {
+    if(tag.closing)
+      throw reader.error("</" + tag.name + "> closes nothing here");
     NodeModel model;
-    model.category = e->Name();
-    const char* id = e->Attribute("ID");
-    if(id == nullptr)
-      throw BT::RuntimeError("<TreeNodesModel> line ", std::to_string(e->GetLineNum()),
-                             ": a model without ID");
-    model.id = id;
+    model.category = tag.name;
+    if(tag.attributes.count("ID") == 0)
+      throw reader.error("a model without ID");
+    model.id = tag.attributes["ID"];
     if(model.category != "Action" && model.category != "Condition")
       throw BT::RuntimeError("node model ", model.id, ": category ", model.category,
                              " (the harness knows Action and Condition)");
-    for(const auto* p = e->FirstChildElement(); p != nullptr; p = p->NextSiblingElement())
+    while(!tag.self_closing && reader.next(tag) && !tag.closing)
     {
-      if(std::string(p->Name()) != "input_port")
-        throw BT::RuntimeError("node model ", model.id, ": <", p->Name(),
+      if(tag.name != "input_port")
+        throw BT::RuntimeError("node model ", model.id, ": <", tag.name,
                                "> (skilang's leaves only have input ports)");
-      const char* name = p->Attribute("name");
-      if(name == nullptr)
+      if(tag.attributes.count("name") == 0)
         throw BT::RuntimeError("node model ", model.id, ": a port without name");
-      model.ports.push_back(
-          { name, parsePortType(model.id, name, p->Attribute("type")), p->GetText() ? p->GetText() : "" });
+      const std::string name = tag.attributes["name"];
+      const auto type = tag.attributes.count("type") ? tag.attributes["type"].c_str() : nullptr;
+      PortModel port{ name, parsePortType(model.id, name, type), "" };
+      if(!tag.self_closing)
+      {
+        if(!reader.next(tag) || !tag.closing || tag.name != "input_port")
+          throw reader.error("<input_port name=\"" + name + "\"> is not closed");
+        port.description = tag.text_before;
+      }
+      model.ports.push_back(std::move(port));
+      tag.self_closing = false;
     }
     out.push_back(std::move(model));
   }
