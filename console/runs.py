@@ -280,9 +280,15 @@ def evaluation_detail(records: RunRecords, eid: int) -> dict[str, Any]:
         tally[0] += int(w.success)
         tally[1] += 1
     row = evaluation_row(ev, records.settings.require_success)
+    starts = records.scenario.randomization.starts
     return {
         **row,
         "units": units,
+        # what a watch may start from: the learning's known starts and the held-out ones
+        "start_choices": {
+            "known": [c for s in starts for c in s.known],
+            "unknown": [c for s in starts for c in s.unknown],
+        },
         "worlds_detail": worlds,
         "per_start": {k: {"successes": a, "worlds": n} for k, (a, n) in per_start.items()},
     }

@@ -239,6 +239,11 @@ def test_the_event_stream_sends_evaluations_once_and_resumes_after_the_last(
     ) as stream:
         event = _first_event(stream.iter_lines())
     assert [e["id"] for e in event["data"]["evaluations_list"]] == [2]
+    detail = client.get("/api/evaluation", params={"run": "runs/done", "id": 0}).json()
+    assert "home" in detail["start_choices"]["known"] and "u1" in detail["start_choices"]["unknown"]
+    (world,) = detail["worlds_detail"]
+    assert world["start"] in detail["start_choices"]["known"]
+    assert detail["units"]["peg_insertion.radius"] == "m"
 
 
 def _first_event(lines) -> dict:  # type: ignore[no-untyped-def]

@@ -449,10 +449,10 @@ async function showEvaluation(id) {
     return;
   }
   const rank = run.front.indexOf(id);
-  const startChoices = [...new Set(Object.keys(d.per_start))];
   const seed = h("input", { name: "seed", value: "1", size: 6, id: "watch-seed" });
   const start = h("select", { name: "start", id: "watch-start" }, h("option", { value: "" }, "drawn"),
-    startChoices.filter((s) => s !== "(fixed)").map((s) => h("option", { value: s }, s)));
+    d.start_choices.known.map((s) => h("option", { value: s }, s)),
+    d.start_choices.unknown.map((s) => h("option", { value: s }, `${s} (held out)`)));
   const camera = h("select", { name: "camera", id: "watch-camera" }, h("option", { value: "tool" }, "close to the tool"), h("option", { value: "overview" }, "overview"));
   fill(box, 
     h("h3", { id: "detail-title" }, `Evaluation #${d.id}`, rank >= 0 ? ` · front rank ${rank}` : "", d.feasible ? "" : " · not feasible"),
