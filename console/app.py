@@ -316,6 +316,12 @@ async def api_error(request: Request, exc: Exception) -> Response:
     return _json({"error": exc.message, "field": exc.field}, exc.status)
 
 
+async def internal_error(request: Request, exc: Exception) -> Response:
+    """A bug, not a bad request: the page shows one line; the server's log has the trace."""
+    first = str(exc).splitlines()[0][:300] if str(exc) else ""
+    return _json({"error": f"internal error: {type(exc).__name__}: {first}", "field": None}, 500)
+
+
 def create_app(folder: Path) -> Starlette:
     """The console over `folder` (the folder must exist)."""
     app = Starlette(
@@ -337,7 +343,7 @@ def create_app(folder: Path) -> Starlette:
             Route("/api/watches", watch_list),
             Route("/api/export", export_policy, methods=["POST"]),
         ],
-        exception_handlers={ApiError: api_error},
+        exception_handlers={ApiError: api_error, Exception: internal_error},
     )
     app.state.root = Root(folder)
     return app

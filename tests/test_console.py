@@ -307,3 +307,18 @@ def test_a_task_edited_since_the_run_is_refused_by_validate_export_and_watch(
         assert recorded in r.stderr
     r = client.post("/api/watch", json={"run": "runs/edited", "id": 0})
     assert r.status_code == 400 and "changed since the run" in r.json()["error"]
+
+
+def test_an_internal_failure_is_one_json_line(
+    served: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from skilang.console import task_view
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("the planner crashed\nsecond line")
+
+    monkeypatch.setattr(task_view, "task_document", broken)
+    client = TestClient(create_app(served), raise_server_exceptions=False)
+    r = client.get("/api/task", params={"path": "tasks/peg.sk"})
+    assert r.status_code == 500
+    assert r.json()["error"] == "internal error: RuntimeError: the planner crashed"
