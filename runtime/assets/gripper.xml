@@ -27,7 +27,8 @@
   gripper's rubber and keep their own contact material (the builder gives them the robot's
   collision classes only; every other geom gets runtime/contact.py's settings): sliding friction
   1.0, torsional 0.005 m, rolling 0.0001 m, condim 4, and a stiff solimp (0.999, 0.9999),
-  dominant through solmix. MuJoCo's soft friction lets a held object creep at a speed
+  which govern the pads' contacts through `priority` (MuJoCo 4.1 removed `solmix`, which did
+  the same by mixing). MuJoCo's soft friction lets a held object creep at a speed
   proportional to the load and to the contact's regularisation (1 - d) / d: under 10 N axial +
   2 N lateral for 5 s a peg crept 2.3 mm with the scene's solimp (0.95, 0.99), 0.04 mm with this
   one (tests/test_gripper.py, the no-slip test). condim: with condim 3 the peg turned about the
@@ -44,7 +45,7 @@
     <default class="pad">
       <geom type="box" size="0.01 0.0015 0.003" contype="2" conaffinity="1" condim="4"
             friction="1 0.005 0.0001" solref="0.004 1" solimp="0.999 0.9999 0.001 0.5 2"
-            solmix="1000" rgba="0.1 0.1 0.1 1" mass="0"/>
+            priority="1" rgba="0.1 0.1 0.1 1" mass="0"/>
     </default>
   </default>
 
