@@ -18,7 +18,7 @@ def export(root: Root, run: Path, form: dict[str, Any]) -> dict[str, Any]:
     from skilang.runtime.learning.policy_file import export_files
 
     which = str(form.get("rank", "")).strip()
-    if which != "chosen" and not which.isdigit():
+    if which != "chosen" and not (which.isascii() and which.isdigit()):
         raise ValueError("rank: a front solution's rank (0, 1, ...) or chosen")
     folder = run / EXPORTS
     folder.mkdir(exist_ok=True)

@@ -254,7 +254,7 @@ def validations(folder: Path) -> dict[str, Any]:
 def evaluation_detail(records: RunRecords, eid: int) -> dict[str, Any]:
     """One evaluation: parameters with units, objectives, and each world's start
     configuration, status and contact peaks, with the success per start."""
-    from skilang.runtime.world import sample_world
+    from skilang.runtime.world import sample_world, start_names
 
     ev = next((e for e in records.evaluations if e.id == eid), None)
     if ev is None:
@@ -280,15 +280,11 @@ def evaluation_detail(records: RunRecords, eid: int) -> dict[str, Any]:
         tally[0] += int(w.success)
         tally[1] += 1
     row = evaluation_row(ev, records.settings.require_success)
-    starts = records.scenario.randomization.starts
     return {
         **row,
         "units": units,
         # what a watch may start from: the learning's known starts and the held-out ones
-        "start_choices": {
-            "known": [c for s in starts for c in s.known],
-            "unknown": [c for s in starts for c in s.unknown],
-        },
+        "start_choices": {s: start_names(task, s) for s in ("known", "unknown")},
         "worlds_detail": worlds,
         "per_start": {k: {"successes": a, "worlds": n} for k, (a, n) in per_start.items()},
     }

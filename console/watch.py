@@ -7,8 +7,8 @@ console.json and console.log), so the page finds it again after a reload or a re
 
 from __future__ import annotations
 
+import argparse
 import json
-import re
 from pathlib import Path
 from typing import Any
 
@@ -17,12 +17,12 @@ from skilang.console.paths import Root
 from skilang.console.runs import RunRecords, read_records
 from skilang.runtime import cli_values
 from skilang.runtime.learning.validation import ValidateError, run_task
+from skilang.runtime.world import start_names
 
 WATCH = "watch"
 VIDEO = "video.webm"
 SERIES = "series.json"
 RESULT = "result.json"
-_START = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]{0,127}")
 
 
 def _folder(run: Path, eid: int, seed: int, start: str | None) -> Path:
@@ -47,13 +47,12 @@ def start(root: Root, run: Path, form: dict[str, Any]) -> Path:
         raise ValueError(f"id: the run has no evaluation {eid}")
     try:
         seed = cli_values.seed(str(form.get("seed", 0)))
-    except Exception as exc:  # argparse.ArgumentTypeError
+    except argparse.ArgumentTypeError as exc:
         raise ValueError(f"seed: {exc}") from None
     start_name = form.get("start") or None
     if start_name is not None:
-        choices = {c for s in records.scenario.randomization.starts for c in (*s.known, *s.unknown)}
-        if not isinstance(start_name, str) or not _START.fullmatch(start_name):
-            raise ValueError("start: a start configuration's name")
+        task = records.scenario.task
+        choices = start_names(task, "known") + start_names(task, "unknown")
         if start_name not in choices:
             raise ValueError(f"start: one of {', '.join(sorted(choices)) or '(none declared)'}")
     camera = form.get("camera") or "tool"

@@ -19,6 +19,7 @@ from skilang.runtime.world import (
     check_start_set,
     nominal_world,
     sample_world,
+    start_names,
     start_pool,
     task_arm,
 )
@@ -83,11 +84,11 @@ def check_runnable(
         world = nominal_world(task)
         scene = build_scene(task, world, arm)
         names = [world.ref(arm, "start")]
-        choices = [s for c in task.randomization.starts for s in c.known + c.unknown]
-        if start is not None and start not in (choices or names):
+        choices = start_names(task, "known") + start_names(task, "unknown")
+        if start is not None and start not in choices:
             raise WorldError(
                 f"--start {start}: not a start configuration of the task (choices: "
-                f"{', '.join(dict.fromkeys(n for n in choices or names if n is not None))})"
+                f"{', '.join(choices)})"
             )
         for choice in task.randomization.starts:
             names += [start] if start is not None else start_pool(choice, starts)

@@ -56,6 +56,18 @@ def start_pool(choice: StartChoice, starts: StartSet) -> list[str]:
     ]
 
 
+def start_names(task: TaskModel, starts: StartSet) -> list[str]:
+    """The start configurations of `starts` (known / unknown / all), in declaration order; for
+    a task that draws none, its arm's one start is the known one."""
+    if not task.randomization.starts:
+        arm_start = nominal_world(task).ref(task_arm(task), "start") or "start"
+        return [arm_start] if starts == "known" else []
+    names: list[str] = []
+    for choice in task.randomization.starts:
+        names.extend(n for n in start_pool(choice, starts) if n not in names)
+    return names
+
+
 def check_start_set(task: TaskModel, starts: StartSet) -> None:
     """Refuses a start set the task does not declare: `unknown` needs unknown start
     configurations in every `from known { ... } unknown { ... }` of the randomize block."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -13,3 +14,19 @@ TASKS = sorted((ROOT / "tasks").glob("*.sk"))
 @pytest.fixture
 def tasks_dir() -> Path:
     return ROOT / "tasks"
+
+
+@pytest.fixture
+def clean_trees() -> Iterator[None]:
+    """An empty py_trees blackboard and only the installed skill implementations, before and
+    after the test (tests register scripted skills)."""
+    import py_trees
+
+    from skilang import registry
+
+    py_trees.blackboard.Blackboard.clear()
+    yield
+    for name in list(registry.registered()):
+        registry.unregister(name)
+    registry.refresh()
+    py_trees.blackboard.Blackboard.clear()

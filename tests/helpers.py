@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -32,6 +33,42 @@ def skilang(*args: str, cwd: Path = ROOT, timeout: float = 300) -> subprocess.Co
         text=True,
         timeout=timeout,
     )
+
+
+def learn_tiny(task: Path, out: Path, evaluations: int = 3, episode_s: float = 1.0) -> Path:
+    """A real learning run of `task` into `out` on a tiny budget: random search, one world of
+    `episode_s` per evaluation."""
+    r = skilang(
+        "learn", str(task), "--out", str(out), "--quiet", "--evaluations", str(evaluations),
+        "--worlds", "1", "--episode", f"{episode_s:g}", "--optimizer", "random",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def start_console(folder: Path, timeout_s: float = 60.0) -> tuple[subprocess.Popen[bytes], str]:
+    """A real `skilang serve folder` on a free port, in a session of its own (the caller stops
+    it); returns it with its base URL once it accepts connections."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = int(s.getsockname()[1])
+    server = subprocess.Popen(
+        [sys.executable, "-m", "skilang", "serve", str(folder), "--port", str(port)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return server, f"http://127.0.0.1:{port}/"
+        if server.poll() is not None:
+            break
+        time.sleep(0.1)
+    server.kill()
+    why = server.stderr.read().decode() if server.stderr else ""
+    pytest.fail(f"the console did not start: {why}")
 
 
 def rows(run: Path) -> list[dict[str, str]]:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator
 from pathlib import Path
 
 import py_trees
@@ -54,14 +53,7 @@ def peg_sorting() -> TaskModel:
     return _task("peg_sorting")
 
 
-@pytest.fixture(autouse=True)
-def _clean_state() -> Iterator[None]:
-    py_trees.blackboard.Blackboard.clear()
-    yield
-    for name in list(registry.registered()):
-        registry.unregister(name)
-    registry.refresh()
-    py_trees.blackboard.Blackboard.clear()
+pytestmark = pytest.mark.usefixtures("clean_trees")
 
 
 def _plan(*steps: tuple[str, dict[str, str]]) -> Plan:

@@ -22,7 +22,7 @@ import json
 import re
 import subprocess
 import sys
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -47,7 +47,7 @@ ROOT = Path(__file__).resolve().parent.parent
 TASKS = sorted((ROOT / "tasks").glob("*.sk"))
 Status = py_trees.common.Status
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("clean_trees")]
 
 
 def _load_builder() -> ModuleType:
@@ -68,16 +68,6 @@ def harness() -> Path:
     if why is not None:
         pytest.skip(f"BehaviorTree.CPP harness not built: {why}")
     return Path(builder.build().executable)
-
-
-@pytest.fixture(autouse=True)
-def _clean_state() -> Iterator[None]:
-    py_trees.blackboard.Blackboard.clear()
-    yield
-    for name in list(registry.registered()):
-        registry.unregister(name)
-    registry.refresh()
-    py_trees.blackboard.Blackboard.clear()
 
 
 @cache

@@ -6,16 +6,13 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
-import subprocess
-import sys
 import threading
 import time
 import warnings
 from pathlib import Path
 
 import pytest
-from helpers import ROOT, peg_without_requirement, rows, skilang
+from helpers import ROOT, learn_tiny, peg_without_requirement, rows, skilang, start_console
 
 from skilang.diagnostics import diagnostic_dicts
 from skilang.frontend import check_file
@@ -180,17 +177,10 @@ def test_a_run_started_stopped_and_resumed_from_the_console(
 def test_a_console_run_outlives_a_killed_server_and_a_new_server_sees_it(served: Path) -> None:
     import httpx
 
-    port = _free_port()
-    server = subprocess.Popen(
-        [sys.executable, "-m", "skilang", "serve", str(served), "--port", str(port)],
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
-    base = f"http://127.0.0.1:{port}"
+    server, base = start_console(served)
     try:
-        _wait(lambda: _listening(port), 60)
         r = httpx.post(
-            f"{base}/api/runs",
+            f"{base}api/runs",
             json={"task": "tasks/peg.sk", **TINY, "evaluations": "8"},
             timeout=60,
         )
@@ -209,27 +199,11 @@ def test_a_console_run_outlives_a_killed_server_and_a_new_server_sees_it(served:
     )
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _listening(port: int) -> bool:
-    with socket.socket() as s:
-        return s.connect_ex(("127.0.0.1", port)) == 0
-
-
 @pytest.mark.slow
 def test_the_event_stream_sends_evaluations_once_and_resumes_after_the_last(
     served: Path, client: TestClient
 ) -> None:
-    out = served / "runs" / "done"
-    made = skilang(
-        "learn", str(served / "tasks" / "peg.sk"), "--out", str(out), "--quiet", "--evaluations",
-        "3", "--worlds", "1", "--episode", "1", "--optimizer", "random",
-    )  # fmt: skip
-    assert made.returncode == 0, made.stderr
+    learn_tiny(served / "tasks" / "peg.sk", served / "runs" / "done")
     with client.stream("GET", "/api/run/events", params={"path": "runs/done"}) as stream:
         event = _first_event(stream.iter_lines())
     assert [e["id"] for e in event["data"]["evaluations_list"]] == [0, 1, 2]
@@ -292,12 +266,7 @@ def test_a_task_edited_since_the_run_is_refused_by_validate_export_and_watch(
     served: Path, client: TestClient
 ) -> None:
     task = served / "tasks" / "peg.sk"
-    out = served / "runs" / "edited"
-    made = skilang(
-        "learn", str(task), "--out", str(out), "--quiet", "--evaluations", "2", "--worlds",
-        "1", "--episode", "1", "--optimizer", "random",
-    )  # fmt: skip
-    assert made.returncode == 0, made.stderr
+    out = learn_tiny(task, served / "runs" / "edited", evaluations=2)
     recorded = json.loads((out / "run.json").read_text())["task_hash"]
     assert recorded.startswith("sha256:")
     task.write_text(task.read_text() + "// edited after the run\n")

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import ROOT, peg_without_requirement, skilang
+from helpers import ROOT, learn_tiny, peg_without_requirement, skilang
 from skilang.runtime import cli_values
 from skilang.runtime.learning.assessment import policy_sets
 from skilang.runtime.learning.policy_file import (
@@ -336,12 +336,7 @@ def test_export_bad_inputs_are_one_error_line(exported: tuple[Path, Path, Path])
 @pytest.mark.slow
 def test_export_a_real_run_and_run_it(tmp_path: Path) -> None:
     task = peg_without_requirement(tmp_path)
-    run = tmp_path / "run"
-    r = skilang(
-        "learn", str(task), "--evaluations", "3", "--worlds", "1", "--episode", "1",
-        "--optimizer", "random", "--out", str(run), "--quiet",
-    )  # fmt: skip
-    assert r.returncode == 0, r.stderr
+    run = learn_tiny(task, tmp_path / "run")
     policy, tree = tmp_path / "policy.json", tmp_path / "tree.xml"
     r = skilang("export", f"{run}#0", "--out", str(policy), "--xml", str(tree))
     assert r.returncode == 0, r.stderr

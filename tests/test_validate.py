@@ -10,7 +10,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from helpers import ROOT, peg_without_requirement, skilang
+from helpers import ROOT, learn_tiny, peg_without_requirement, skilang
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from skilang.runtime.learning.records import RunSettings
@@ -127,13 +127,7 @@ def test_chosen_is_the_highest_lower_bound_then_the_first_objective() -> None:
 def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("validate")
     task = peg_without_requirement(folder)
-    run = folder / "run"
-    r = skilang(
-        "learn", str(task), "--evaluations", "4", "--worlds", "1", "--episode", "2",
-        "--optimizer", "random", "--out", str(run), "--quiet",
-    )  # fmt: skip
-    assert r.returncode == 0, r.stderr
-    return run
+    return learn_tiny(task, folder / "run", evaluations=4, episode_s=2.0)
 
 
 def _records(run: Path) -> dict[str, bytes]:

@@ -71,13 +71,13 @@ def main() -> int:
         planner_baseline,
         policy_sets,
         random_sets,
-        start_names,
         write_report,
     )
     from skilang.runtime.learning.cli import baseline_ranges
     from skilang.runtime.learning.loop import learn
     from skilang.runtime.learning.records import RunDirectory
     from skilang.runtime.learning.validation import chosen
+    from skilang.runtime.world import start_names
 
     from skilang.compiler import compile_file
 
@@ -86,7 +86,7 @@ def main() -> int:
     compiled = compile_file(task_file)
     assert compiled.scenario is not None and compiled.task is not None
     objectives = compiled.scenario.objectives
-    known, unknown = start_names(compiled, "known"), start_names(compiled, "unknown")
+    known, unknown = start_names(compiled.task, "known"), start_names(compiled.task, "unknown")
 
     def cached(path: Path, make: Any, fresh: Any = lambda report: True) -> dict[str, Any]:
         if path.exists():

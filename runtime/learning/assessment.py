@@ -27,7 +27,7 @@ from skilang.runtime.learning.executor import make_executor
 from skilang.runtime.learning.objectives import mean_objectives
 from skilang.runtime.learning.space import Params, SearchSpace
 from skilang.runtime.runner import check_runnable
-from skilang.runtime.world import StartSet, nominal_world, task_arm
+from skilang.runtime.world import StartSet, start_names
 
 from skilang.compiler import CompileResult
 from skilang.diagnostics import printable
@@ -38,20 +38,6 @@ class ParameterSet:
     label: str
     params: Params
     source: dict[str, Any]  # where it came from (run, rank, learning success, ...)
-
-
-def start_names(compiled: CompileResult, starts: StartSet) -> list[str]:
-    """The start configurations of `starts` (known / unknown / all), in declaration order; for
-    a task that draws none, its arm's one start is the known one."""
-    assert compiled.task is not None
-    if not compiled.task.randomization.starts and starts == "known":
-        world = nominal_world(compiled.task)
-        return [world.ref(task_arm(compiled.task), "start") or "start"]
-    names: list[str] = []
-    for s in compiled.task.randomization.starts:
-        pool = {"known": s.known, "unknown": s.unknown, "all": s.known + s.unknown}[starts]
-        names.extend(n for n in pool if n not in names)
-    return names
 
 
 def planner_baseline(compiled: CompileResult) -> ParameterSet:
@@ -284,7 +270,7 @@ def assess(
         horizon_s=horizon,
         starts="all",
     )
-    names = start_names(compiled, starts)
+    names = start_names(compiled.task, starts)
     if not names:
         raise ValueError(f"the task has no {starts} start configurations")
     jobs = [(s, start) for s in range(len(sets)) for start in names]
