@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import socket
 import sys
 from pathlib import Path
 
@@ -37,26 +38,40 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     s.set_defaults(func=_cmd_serve)
 
 
+def _listen(host: str, port: int) -> socket.socket:
+    """The listening socket, bound here so that a bad address or a busy port is one `error:`
+    line before anything is served (OSError otherwise)."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind((host, port))
+        sock.listen(128)
+    except OSError:
+        sock.close()
+        raise
+    return sock
+
+
 def _cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
     from skilang.console.app import create_app
 
     folder = Path(args.dir)
-    app = create_app(folder)
-    print(
-        f"skilang console: http://{args.host}:{args.port}/ serving {folder.resolve()} "
-        "(Ctrl-C stops it; runs it started keep running)",
-        file=sys.stderr,
-    )
     try:
-        # open event streams never end by themselves: give them a second, not forever
-        uvicorn.run(
-            app, host=args.host, port=args.port, log_level="warning", timeout_graceful_shutdown=1
-        )
+        sock = _listen(args.host, args.port)
     except OSError as exc:
         print(
             f"error: cannot listen on {args.host}:{args.port}: {exc.strerror or exc}",
             file=sys.stderr,
         )
         return 1
+    print(
+        f"skilang console: http://{args.host}:{args.port}/ serving {folder.resolve()} "
+        "(Ctrl-C stops it; runs it started keep running)",
+        file=sys.stderr,
+    )
+    # open event streams never end by themselves: give them a second, not forever
+    config = uvicorn.Config(create_app(folder), log_level="warning", timeout_graceful_shutdown=1)
+    uvicorn.Server(config).run(sockets=[sock])
     return 0

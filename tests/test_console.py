@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import threading
 import time
 import warnings
@@ -237,6 +238,19 @@ def test_the_cli_has_serve_help() -> None:
     assert r.returncode == 0 and "127.0.0.1" in r.stdout
     bad = skilang("serve", str(ROOT / "nowhere"))
     assert bad.returncode == 2 and "no such directory" in bad.stderr
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        port = str(taken.getsockname()[1])
+        busy = skilang("serve", str(ROOT), "--port", port, timeout=30)
+    assert (
+        busy.returncode == 1
+        and busy.stderr == f"error: cannot listen on 127.0.0.1:{port}: Address already in use\n"
+    )
+    for host in ("999.1.1.1", "no-such-host.invalid"):
+        r = skilang("serve", str(ROOT), "--host", host, "--port", "8765", timeout=30)
+        assert r.returncode == 1 and r.stderr.startswith(f"error: cannot listen on {host}:8765: ")
+        assert "Traceback" not in r.stderr
 
 
 @pytest.mark.parametrize(
