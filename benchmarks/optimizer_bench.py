@@ -4,7 +4,8 @@
         [--optimizers random optuna gp hypermapper] [--evaluations 400] [--worlds 0]
 
 Runs every back end on every task with the same budget, worlds and seeds (real episodes, the
-real optimisers; `NAME:SAMPLER` picks an optuna sampler), then reports per task the
+real optimisers; `optuna:SAMPLER` picks an optuna sampler, `NAME:KEY=VALUE[,KEY=VALUE]` sets a
+back end's options, e.g. `gp:acquisition=parego`), then reports per task the
 *feasible* hypervolume after 50, 100, 200 and 400 evaluations: only evaluations that meet the
 task's success requirement (`require success >= X` in its learn block) count (all of them for
 a task without one). Medians over the seeds, against one reference point per task, stated in
@@ -35,6 +36,18 @@ ROOT = Path(__file__).resolve().parent.parent
 CHECKPOINTS = (50, 100, 200, 400)
 
 
+def _backend(spec: str, initial: int) -> tuple[str, dict[str, object]]:
+    """`NAME`, `optuna:SAMPLER` or `NAME:KEY=VALUE,...` -> the back end and its options."""
+    backend, _, rest = spec.partition(":")
+    options: dict[str, object] = {"initial_samples": initial}
+    for item in filter(None, rest.split(",")):
+        key, eq, value = item.partition("=")
+        if not eq:
+            key, value = "sampler", key
+        options[key] = int(value) if value.isdigit() else value
+    return backend, options
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", nargs="+", default=["peg_in_hole", "push"])
@@ -47,7 +60,21 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--initial", type=int, default=10, help="prior initial design, all back ends")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "optimizers")
+    ap.add_argument(
+        "--report", action="store_true", help="run nothing: report on the evaluations recorded"
+    )
+    ap.add_argument(
+        "--reference",
+        nargs="+",
+        default=[],
+        metavar="TASK=L1,L2",
+        help="a fixed reference point (losses) for a task instead of its runs' own",
+    )
     args = ap.parse_args()
+    fixed = {
+        task: np.array([float(x) for x in losses.split(",")])
+        for task, _, losses in (r.partition("=") for r in args.reference)
+    }
     budgets = dict(zip(args.tasks, args.evaluations + args.evaluations[-1:] * 9, strict=False))
     results: dict[str, dict[str, object]] = {}
     for task in args.tasks:
@@ -61,14 +88,11 @@ def main() -> int:
         timing: dict[tuple[str, int], float] = {}
         for optimizer in args.optimizers:
             for seed in args.seeds:
-                out = args.out / task / f"{optimizer.replace(':', '-')}-{seed}"
+                out = args.out / task / f"{optimizer.replace(':', '-').replace('=', '-')}-{seed}"
                 directory = RunDirectory(out, space, names, required)
-                backend, _, sampler = optimizer.partition(":")
-                options: dict[str, object] = {"initial_samples": args.initial}
-                if sampler:
-                    options["sampler"] = sampler
+                backend, options = _backend(optimizer, args.initial)
                 done = len(directory.read()) if directory.evaluations_path.exists() else 0
-                if done < budgets[task]:
+                if done < budgets[task] and not args.report:
                     print(f"{task} {optimizer} seed {seed}: running", file=sys.stderr)
                     learn(
                         str(ROOT / "tasks" / f"{task}.sk"),
@@ -81,38 +105,48 @@ def main() -> int:
                         optimizer=backend,
                         options=options,
                     )
-                rows = directory.read()
+                if not directory.evaluations_path.exists():
+                    continue
+                rows = directory.read()[: budgets[task]]
                 runs[optimizer, seed] = [ev for ev, _ in rows]
                 timing[optimizer, seed] = sum(t for _, t in rows) / max(len(rows), 1)
+        if not runs:
+            continue
         every = np.vstack([loss_matrix(evs, objectives) for evs in runs.values()])
-        ref = reference_point(every)
+        ref = fixed.get(task, reference_point(every))
         table: dict[str, object] = {
             "reference_losses": ref.tolist(),
             "budget": budgets[task],
             "require_success": required,
         }
         for optimizer in args.optimizers:
+            seeds = [s for s in args.seeds if (optimizer, s) in runs]
+            if not seeds:
+                continue
             curves = [
-                hypervolume_curve(runs[optimizer, s], objectives, ref, required) for s in args.seeds
+                hypervolume_curve(runs[optimizer, s], objectives, ref, required) for s in seeds
             ]
-            row: dict[str, object] = {}
+            row: dict[str, object] = {"seeds": seeds, "evaluations": [len(c) for c in curves]}
             for k in CHECKPOINTS:
-                if k <= budgets[task]:
-                    row[f"hv@{k}"] = statistics.median(c[k - 1] for c in curves if len(c) >= k)
+                reached = [c[k - 1] for c in curves if len(c) >= k]
+                if k <= budgets[task] and reached:
+                    row[f"hv@{k}"] = statistics.median(reached)
             row["per_seed_final"] = [c[-1] for c in curves]
-            row["optimizer_s_per_eval"] = statistics.median(
-                timing[optimizer, s] for s in args.seeds
-            )
+            row["optimizer_s_per_eval"] = statistics.median(timing[optimizer, s] for s in seeds)
             row["front_has_full_success"] = [
                 any(
                     e.success_rate == 1.0
                     for e in front_of(runs[optimizer, s], objectives, required=required).evaluations
                 )
-                for s in args.seeds
+                for s in seeds
+            ]
+            row["front_sizes"] = [
+                len(front_of(runs[optimizer, s], objectives, required=required).evaluations)
+                for s in seeds
             ]
             row["feasible_share"] = [
                 sum(e.feasible(required) for e in runs[optimizer, s]) / len(runs[optimizer, s])
-                for s in args.seeds
+                for s in seeds
             ]
             table[optimizer] = row
         results[task] = table
@@ -123,11 +157,11 @@ def main() -> int:
         print(f"  requirement {need}; reference point (losses) {[round(float(x), 4) for x in ref]}")
         cols = [f"hv@{k}" for k in CHECKPOINTS if k <= budgets[task]]
         print(f"  {'optimizer':<12}" + "".join(f"{c:>12}" for c in cols) + f"{'opt s/eval':>12}")
-        for optimizer in args.optimizers:
+        for optimizer in (o for o in args.optimizers if o in table):
             row = table[optimizer]  # type: ignore[assignment]
             print(
                 f"  {optimizer:<12}"
-                + "".join(f"{row[c]:>12.4g}" for c in cols)  # type: ignore[index]
+                + "".join(f"{row.get(c, float('nan')):>12.4g}" for c in cols)  # type: ignore[attr-defined]
                 + f"{row['optimizer_s_per_eval']:>12.4f}"  # type: ignore[index]
             )
     args.out.mkdir(parents=True, exist_ok=True)

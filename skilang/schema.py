@@ -174,12 +174,13 @@ OPTIMIZERS: dict[str, TermSpec] = {
         ),
         TermSpec(
             "gp",
-            "noise-aware Gaussian-process Bayesian optimisation (scikit-learn): ParEGO "
-            "scalarisations, expected improvement times the probability of meeting the success "
-            "requirement",
+            "noise-aware Gaussian-process Bayesian optimisation (scikit-learn): expected "
+            "hypervolume improvement (or ParEGO's scalarisations) times the probability of "
+            "meeting the success requirement",
             {
                 "initial_samples": ArgSpec("int", 10, minimum=1),
                 "candidates": ArgSpec("int", 2000, minimum=10, maximum=1_000_000),
+                "acquisition": ArgSpec("enum", "ehvi", choices=("ehvi", "parego")),
             },
         ),
         TermSpec(

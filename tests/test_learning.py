@@ -28,7 +28,11 @@ from skilang.runtime.learning.evaluation import Problem, Request, evaluate
 from skilang.runtime.learning.executor import ProcessExecutor
 from skilang.runtime.learning.objectives import REWARD_STEP_S, episode_objectives
 from skilang.runtime.learning.optimizers import make_optimizer
-from skilang.runtime.learning.pareto import hypervolume, pareto_indices
+from skilang.runtime.learning.pareto import (
+    hypervolume,
+    hypervolume_improvements_2d,
+    pareto_indices,
+)
 from skilang.runtime.learning.rewards import EpisodeView, compute
 from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.trace import Trace
@@ -64,6 +68,19 @@ def test_pareto_front_and_hypervolume() -> None:
     samples = rng.uniform(0, 1, (200_000, 3))
     dominated = (samples[:, None, :] >= front[None]).all(axis=2).any(axis=1)
     assert hypervolume(front, np.ones(3)) == pytest.approx(dominated.mean(), abs=0.01)
+
+
+def test_hypervolume_improvements_are_the_gain_of_adding_each_point() -> None:
+    """Against the exact hypervolume of the front with and without the point: fronts with
+    dominated members, points beyond the reference or dominated, an empty front."""
+    rng = np.random.default_rng(3)
+    ref = np.array([1.0, 1.2])
+    for size in (0, 1, 2, 5, 9):
+        front = rng.uniform(0, 1.1, (size, 2))
+        points = rng.uniform(-0.2, 1.4, (40, 2))
+        base = hypervolume(front[pareto_indices(front)], ref) if size else 0.0
+        want = [hypervolume(np.vstack([front, p]), ref) - base for p in points]
+        assert hypervolume_improvements_2d(front, ref, points) == pytest.approx(want)
 
 
 def test_hypervolume_curve_is_the_front_of_each_prefix() -> None:

@@ -78,3 +78,27 @@ def reference_point(losses: np.ndarray) -> np.ndarray:
     worst, best = finite.max(axis=0), finite.min(axis=0)
     span = np.where(worst > best, worst - best, np.maximum(np.abs(worst), 1.0))
     return worst + 0.1 * span
+
+
+def hypervolume_improvements_2d(
+    front: np.ndarray, reference: np.ndarray, points: np.ndarray
+) -> np.ndarray:
+    """The hypervolume each of `points` (n, 2) would add to `front` (k, 2), w.r.t. `reference`
+    (2,), all losses; exact and vectorised (for Monte-Carlo expected improvements over many
+    posterior draws). The region no front point dominates, within the reference, is a
+    staircase of cells: with the front sorted by the first loss (a_1 < ... < a_k, so b_1 > ...
+    > b_k), cell i spans [a_i, a_{i+1}) x (-inf, b_i) with a_0 = -inf, a_{k+1} = reference[0],
+    b_0 = reference[1]; a point adds its dominated part of each cell."""
+    ref = np.asarray(reference, dtype=float)
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    f = np.asarray(front, dtype=float).reshape(-1, 2)
+    f = f[np.all(f < ref, axis=1)]
+    if len(f):
+        f = f[pareto_indices(f)]
+        f = f[np.argsort(f[:, 0])]
+    left = np.concatenate([[-np.inf], f[:, 0]])
+    right = np.concatenate([f[:, 0], [ref[0]]])
+    top = np.concatenate([[ref[1]], f[:, 1]])
+    width = np.clip(right[None, :] - np.maximum(left[None, :], pts[:, :1]), 0.0, None)
+    height = np.clip(top[None, :] - pts[:, 1:2], 0.0, None)
+    return (width * height).sum(axis=1)

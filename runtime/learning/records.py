@@ -410,9 +410,9 @@ class RunDirectory:
             raise RunDirectoryError(f"{path}: cannot read: {_reason(exc)}") from exc
         complete = data.rfind(b"\n") + 1  # every row ends with a newline; a torn one does not
         lines = data[:complete].split(b"\n")[:-1]
-        torn = (complete, len(lines) + 1) if complete < len(data) else (None, 0)
+        cut, line = (complete, len(lines) + 1) if complete < len(data) else (None, 0)
         if not lines:
-            return [], *torn
+            return [], cut, line
         header = self._fields(lines[0], 1)
         if header == [c for c in self.columns if c not in LATER_COLUMNS]:
             raise RunDirectoryError(
@@ -442,7 +442,7 @@ class RunDirectory:
                 )
             seen[ev.id] = number
             out.append((ev, optimizer_s))
-        return out, *torn
+        return out, cut, line
 
     def _fields(self, raw: bytes, number: int) -> list[str]:
         path = self.evaluations_path

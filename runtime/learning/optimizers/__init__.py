@@ -92,7 +92,12 @@ def make_optimizer(
         from skilang.runtime.learning.optimizers.gp_backend import GaussianProcessOptimizer
 
         return GaussianProcessOptimizer(
-            space, n_objectives, seed, initial, candidates=int(opts["candidates"])
+            space,
+            n_objectives,
+            seed,
+            initial,
+            candidates=int(opts["candidates"]),
+            acquisition=str(opts["acquisition"]),
         )
     if name == "optuna":
         from skilang.runtime.learning.optimizers.optuna_backend import OptunaOptimizer

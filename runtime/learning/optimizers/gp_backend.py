@@ -1,22 +1,31 @@
 """`gp`: noise-aware, constrained multi-objective Bayesian optimisation with Gaussian processes.
 
 An evaluation's objectives and success rate over W randomised worlds are noisy estimates, so
-every model here has a noise term. Each suggestion after the prior initial design is one
-ParEGO step (Knowles 2006): a weight vector drawn on the simplex scalarises the results'
-losses, normalised per objective to [0, 1], with the augmented Chebyshev function
-max_j w_j y_j + 0.05 sum_j w_j y_j; a GP (scikit-learn: Matern 5/2 with a length scale per
-parameter, plus a white-noise kernel whose level is fitted) models that scalar over the
-parameters, scaled to [0, 1] (choices one-hot). With a success requirement a second GP models
-the results' violations (required - success rate), and the acquisition is the expected
-improvement over the best *posterior mean* among the feasible results (not the best observed
-value, which noise makes optimistic) times the probability of feasibility; until a result is
-feasible it is the probability of feasibility alone. The acquisition is maximised over random
-candidates and perturbations of the best results.
+every model here has a noise term: a GP (scikit-learn: Matern 5/2 with a length scale per
+parameter, plus a white-noise kernel whose level is fitted) over the parameters, scaled to
+[0, 1] (choices one-hot). With a success requirement one GP models the results' violations
+(required - success rate) and every acquisition is multiplied by the probability of
+feasibility; until a result is feasible that probability alone is maximised.
 
-Reproducible and resumable: suggestion k's weights, candidates and model seeds are functions
-of (seed, k), and the models are fitted on the results in the order they were recorded (the
-loop tells them in id order), so a resumed run, rebuilt from the results, proposes what the
-uninterrupted one would have.
+The acquisition (option `acquisition`):
+- `ehvi` (the default; two objectives): one GP per objective, on losses normalised to [0, 1]
+  over the results. The front to improve is the Pareto set of the models' *posterior means* at
+  the feasible results (noise-aware: a lucky draw does not set the bar), the reference point
+  1.1 in each normalised loss (the worst + 10 % of the range, as the hypervolumes the project
+  reports use). A candidate's expected hypervolume improvement is estimated from 128
+  quasi-random draws of its posterior (scrambled Sobol, the same for every candidate), each
+  improvement exact (`pareto.hypervolume_improvements_2d`). With one objective or more than
+  two it is ParEGO's.
+- `parego` (Knowles 2006): a weight vector drawn on the simplex scalarises the normalised
+  losses with the augmented Chebyshev function max_j w_j y_j + 0.05 sum_j w_j y_j; one GP
+  models that scalar; the acquisition is the expected improvement over the best posterior mean
+  among the feasible results.
+
+The acquisition is maximised over random candidates and perturbations of the best results
+(for `ehvi`, the points of the front). Reproducible and resumable: suggestion k's weights,
+candidates, draws and model seeds are functions of (seed, k), and the models are fitted on the
+results in the order they were recorded (the loop tells them in id order), so a resumed run,
+rebuilt from the results, proposes what the uninterrupted one would have.
 """
 
 from __future__ import annotations
@@ -26,13 +35,15 @@ import warnings
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.stats import norm
+from scipy.stats import norm, qmc
 from skilang.runtime.learning.optimizers.base import (
     Optimizer,
     Suggestion,
     derived_seed,
 )
+from skilang.runtime.learning.pareto import hypervolume_improvements_2d, pareto_indices
 from skilang.runtime.learning.space import Params, SearchSpace
+from skilang.runtime.threads import one_blas_thread
 
 if TYPE_CHECKING:
     from sklearn.gaussian_process import GaussianProcessRegressor
@@ -42,6 +53,13 @@ RHO = 0.05
 #: Random candidates per suggestion, and perturbations around each of the best results.
 PERTURBATIONS, BEST = 64, 5
 PERTURBATION_SCALE = 0.05  # in the unit cube
+#: Posterior draws per candidate for the expected hypervolume improvement (a power of 2: Sobol).
+DRAWS = 128
+#: Kernel hyperparameters are fitted on at most this many results, spread evenly over the run
+#: (the likelihood's gradient costs O(n^3) per step); the model then conditions on all of them.
+FIT_POINTS = 150
+#: The reference point of the normalised losses (worst + 10 % of the range).
+REFERENCE = 1.1
 
 
 class GaussianProcessOptimizer(Optimizer):
@@ -54,9 +72,11 @@ class GaussianProcessOptimizer(Optimizer):
         seed: int,
         initial_samples: int,
         candidates: int = 2000,
+        acquisition: str = "ehvi",  # or "parego"; the schema checks the learn block's option
     ) -> None:
         super().__init__(space, n_objectives, seed, initial_samples)
         self.candidates = candidates
+        self.acquisition = acquisition
 
     # ---- encoding: the parameters as a point of the unit cube ------------------------------
     def _encode(self, params: Params) -> np.ndarray:
@@ -102,19 +122,21 @@ class GaussianProcessOptimizer(Optimizer):
             length_scale=np.full(d, 0.3), length_scale_bounds=(1e-2, 1e2), nu=2.5
         ) + WhiteKernel(1e-2, (1e-6, 1.0))
         gp = GaussianProcessRegressor(kernel, normalize_y=True, random_state=seed)
+        rows = np.linspace(0, len(x) - 1, min(len(x), FIT_POINTS)).round().astype(int)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
-            gp.fit(x, y)
-        return gp
+            gp.fit(x[rows], y[rows])
+        if len(rows) == len(x):
+            return gp
+        full = GaussianProcessRegressor(gp.kernel_, normalize_y=True, optimizer=None)
+        return full.fit(x, y)
 
     def _ask(self, n: int) -> list[Suggestion]:
-        out = []
-        for _ in range(n):
-            out.append(self._register(self._next(self.asked)))
-        return out
+        with one_blas_thread():
+            return [self._register(self._next(self.asked)) for _ in range(n)]
 
     def _next(self, k: int) -> Params:
-        """Suggestion k (after the design): one ParEGO step on the results told so far."""
+        """Suggestion k (after the design): one acquisition step on the results told so far."""
         rng = np.random.default_rng(derived_seed(self.seed, k, 4))
         done = [
             (self._encode(p), losses, v)
@@ -127,24 +149,61 @@ class GaussianProcessOptimizer(Optimizer):
         y = np.array([d[1] for d in done], dtype=float)
         low, high = y.min(axis=0), y.max(axis=0)
         y = (y - low) / np.where(high > low, high - low, 1.0)
-        weights = rng.dirichlet(np.ones(y.shape[1]))
-        scalar = (weights * y).max(axis=1) + RHO * (weights * y).sum(axis=1)
-        model = self._model(x, scalar, derived_seed(self.seed, k, 5))
-        constraint = self._constraint(k)
         feasible = np.array([v is None or v <= 0.0 for _, _, v in done])
-        candidates = self._candidates(rng, x, model)
-        mu, sigma = model.predict(candidates, return_std=True)
-        if constraint is None:
-            score = self._improvement(mu, sigma, float(model.predict(x).min()))
+        constraint = self._constraint(k)
+        if self.acquisition == "ehvi" and y.shape[1] == 2:
+            models = [self._model(x, y[:, j], derived_seed(self.seed, k, 5, j)) for j in range(2)]
+            candidates = self._candidates(rng, x[self._front(models, x, feasible)])
+            score = self._ehvi(models, candidates, x[feasible], k)
         else:
+            weights = rng.dirichlet(np.ones(y.shape[1]))
+            scalar = (weights * y).max(axis=1) + RHO * (weights * y).sum(axis=1)
+            model = self._model(x, scalar, derived_seed(self.seed, k, 5))
+            candidates = self._candidates(rng, x[np.argsort(model.predict(x))[:BEST]])
+            mu, sigma = model.predict(candidates, return_std=True)
+            pool = x[feasible] if feasible.any() else x
+            score = self._improvement(mu, sigma, float(model.predict(pool).min()))
+        if constraint is not None:
             vm, vs = constraint.predict(candidates, return_std=True)
             p_feasible = norm.cdf(-vm / np.maximum(vs, 1e-9))
-            if feasible.any():
-                best = float(model.predict(x[feasible]).min())
-                score = self._improvement(mu, sigma, best) * p_feasible
-            else:
-                score = p_feasible
+            # nothing feasible yet, or no improvement left to expect: feasibility first
+            score = score * p_feasible if feasible.any() and score.max() > 0 else p_feasible
         return self._decode(candidates[int(np.argmax(score))])
+
+    @staticmethod
+    def _front(
+        models: list[GaussianProcessRegressor], x: np.ndarray, feasible: np.ndarray
+    ) -> np.ndarray:
+        """Indices into x of the Pareto set of the posterior means at the feasible results
+        (all results while none is feasible), at most 2 * BEST of them, spread along it."""
+        rows = np.flatnonzero(feasible) if feasible.any() else np.arange(len(x))
+        means = np.column_stack([m.predict(x[rows]) for m in models])
+        front = rows[pareto_indices(means)]
+        if len(front) > 2 * BEST:
+            front = front[np.linspace(0, len(front) - 1, 2 * BEST).round().astype(int)]
+        return front
+
+    def _ehvi(
+        self,
+        models: list[GaussianProcessRegressor],
+        candidates: np.ndarray,
+        feasible_x: np.ndarray,
+        k: int,
+    ) -> np.ndarray:
+        """Monte-Carlo expected hypervolume improvement of each candidate over the posterior
+        means' front of the feasible results (an empty front: the improvement over none)."""
+        ref = np.full(2, REFERENCE)
+        if len(feasible_x):
+            means = np.column_stack([m.predict(feasible_x) for m in models])
+        else:
+            means = np.empty((0, 2))
+        mu, sigma = zip(*(m.predict(candidates, return_std=True) for m in models), strict=True)
+        mu_c, sigma_c = np.column_stack(mu), np.column_stack(sigma)
+        sobol = qmc.Sobol(2, scramble=True, seed=derived_seed(self.seed, k, 7))
+        z = norm.ppf(np.clip(sobol.random(DRAWS), 1e-6, 1 - 1e-6))  # (DRAWS, 2)
+        draws = mu_c[:, None, :] + sigma_c[:, None, :] * z[None, :, :]
+        gains = hypervolume_improvements_2d(means, ref, draws.reshape(-1, 2))
+        return gains.reshape(len(candidates), DRAWS).mean(axis=1)
 
     def _constraint(self, k: int) -> GaussianProcessRegressor | None:
         """A GP of the violations of every result that has one (failed ones included, with
@@ -156,17 +215,16 @@ class GaussianProcessOptimizer(Optimizer):
         v = np.array([t[1] for t in told], dtype=float)
         return self._model(x, v, derived_seed(self.seed, k, 6))
 
-    def _candidates(
-        self, rng: np.random.Generator, x: np.ndarray, model: GaussianProcessRegressor
-    ) -> np.ndarray:
+    def _candidates(self, rng: np.random.Generator, centres: np.ndarray) -> np.ndarray:
+        """Uniform candidates, and perturbations of `centres` (the best results so far)."""
         uniform = self._uniform(rng, self.candidates)
-        best = x[np.argsort(model.predict(x))[:BEST]]
+        d = uniform.shape[1]
         near = np.clip(
-            best[:, None, :]
-            + rng.normal(0.0, PERTURBATION_SCALE, (len(best), PERTURBATIONS, x.shape[1])),
+            centres[:, None, :]
+            + rng.normal(0.0, PERTURBATION_SCALE, (len(centres), PERTURBATIONS, d)),
             0.0,
             1.0,
-        ).reshape(-1, x.shape[1])
+        ).reshape(-1, d)
         return np.vstack([uniform, near])
 
     @staticmethod

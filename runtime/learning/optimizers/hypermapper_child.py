@@ -30,6 +30,7 @@ from typing import Any, TextIO
 import numpy as np
 from skilang.runtime.learning.optimizers.base import derived_seed
 from skilang.runtime.lifetime import die_with_parent
+from skilang.runtime.threads import single_threaded_blas
 
 #: The name of HyperMapper's feasibility output (`feasible_output`) in the scenario and data.
 FEASIBLE = "feasible"
@@ -73,6 +74,7 @@ def main(config_path: str, log_path: str, workdir: str, seed: int, done: int) ->
     from hypermapper import models, optimizer
 
     _compat(models)
+    single_threaded_blas()  # its models' fits share the cores with the loop's workers
 
     with open(config_path) as f:
         config = json.load(f)
