@@ -14,8 +14,10 @@ The acquisition (option `acquisition`):
   1.1 in each normalised loss (the worst + 10 % of the range, as the hypervolumes the project
   reports use). A candidate's expected hypervolume improvement is estimated from 128
   quasi-random draws of its posterior (scrambled Sobol, the same for every candidate), each
-  improvement exact (`pareto.hypervolume_improvements_2d`). With one objective or more than
-  two it is ParEGO's.
+  improvement exact (`pareto.hypervolume_improvements_2d`). Suggestions still being evaluated
+  (several workers) join that front at their posterior means when predicted feasible (a
+  "kriging believer"), so the next one looks elsewhere. With one objective or more than two
+  the acquisition is ParEGO's.
 - `parego` (Knowles 2006): a weight vector drawn on the simplex scalarises the normalised
   losses with the augmented Chebyshev function max_j w_j y_j + 0.05 sum_j w_j y_j; one GP
   models that scalar; the acquisition is the expected improvement over the best posterior mean
@@ -37,8 +39,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.stats import norm, qmc
 from skilang.runtime.learning.optimizers.base import (
+    Losses,
     Optimizer,
     Suggestion,
+    Violation,
     derived_seed,
 )
 from skilang.runtime.learning.pareto import hypervolume_improvements_2d, pareto_indices
@@ -77,6 +81,7 @@ class GaussianProcessOptimizer(Optimizer):
         super().__init__(space, n_objectives, seed, initial_samples)
         self.candidates = candidates
         self.acquisition = acquisition
+        self._pending: dict[int, Params] = {}  # handed out, result not told yet
 
     # ---- encoding: the parameters as a point of the unit cube ------------------------------
     def _encode(self, params: Params) -> np.ndarray:
@@ -131,6 +136,14 @@ class GaussianProcessOptimizer(Optimizer):
         full = GaussianProcessRegressor(gp.kernel_, normalize_y=True, optimizer=None)
         return full.fit(x, y)
 
+    def _suggestion(self, params: Params) -> Suggestion:
+        s = super()._suggestion(params)
+        self._pending[s.key] = params
+        return s
+
+    def _tell(self, key: int, params: Params, losses: Losses, violation: Violation) -> None:
+        self._pending.pop(key, None)
+
     def _ask(self, n: int) -> list[Suggestion]:
         with one_blas_thread():
             return [self._register(self._next(self.asked)) for _ in range(n)]
@@ -154,7 +167,7 @@ class GaussianProcessOptimizer(Optimizer):
         if self.acquisition == "ehvi" and y.shape[1] == 2:
             models = [self._model(x, y[:, j], derived_seed(self.seed, k, 5, j)) for j in range(2)]
             candidates = self._candidates(rng, x[self._front(models, x, feasible)])
-            score = self._ehvi(models, candidates, x[feasible], k)
+            score = self._ehvi(models, candidates, self._believed(x[feasible], constraint), k)
         else:
             weights = rng.dirichlet(np.ones(y.shape[1]))
             scalar = (weights * y).max(axis=1) + RHO * (weights * y).sum(axis=1)
@@ -182,6 +195,20 @@ class GaussianProcessOptimizer(Optimizer):
         if len(front) > 2 * BEST:
             front = front[np.linspace(0, len(front) - 1, 2 * BEST).round().astype(int)]
         return front
+
+    def _believed(
+        self, feasible_x: np.ndarray, constraint: GaussianProcessRegressor | None
+    ) -> np.ndarray:
+        """The feasible results and, as if their results were the models' means (a "kriging
+        believer"), the suggestions still being evaluated that are predicted feasible: with
+        several workers, the next suggestion then seeks an improvement over those too instead
+        of landing next to them."""
+        if not self._pending:
+            return feasible_x
+        pending = np.array([self._encode(p) for p in self._pending.values()])
+        if constraint is not None:
+            pending = pending[constraint.predict(pending) <= 0.0]
+        return np.vstack([feasible_x, pending]) if len(feasible_x) else pending
 
     def _ehvi(
         self,
