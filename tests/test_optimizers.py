@@ -335,6 +335,35 @@ def test_the_violation_steers_proposals_into_the_feasible_region(
     assert told > blind + 0.1, (told, blind)
 
 
+def test_gp_believes_the_suggestions_in_flight(tmp_path: Path) -> None:
+    """With a suggestion out (several workers), `gp`'s models are conditioned on it at their
+    means: their uncertainty there shrinks (to about the noise level), so the next suggestion is not drawn next to it;
+    told, it is out of the models again. (The one out: the design's last point, where the
+    models of the 16 results before it are unsure.)"""
+    opt = _make("gp", tmp_path, seed=5, initial_samples=17, candidates=300)
+    problem = _landscape(0.5)
+    _drive(opt, 16, 1, [], problem=problem)
+    out = opt.ask(1)[0]
+    fits: list[tuple[list[Any], Any]] = []
+    believe = opt._believe  # type: ignore[attr-defined]
+
+    def spy(models: list[Any], *args: Any) -> Any:
+        fits.append((models, believed := believe(models, *args)))
+        return believed
+
+    opt._believe = spy  # type: ignore[attr-defined]
+    at = opt._encode(out.params)[None, :]  # type: ignore[attr-defined]
+    opt.ask(1)
+    ((models, (believed, front)),) = fits
+    for plain, cond in zip(models, believed, strict=True):
+        assert (
+            cond.predict(at, return_std=True)[1][0] < 0.5 * plain.predict(at, return_std=True)[1][0]
+        )
+    assert any((row == at[0]).all() for row in front)
+    opt.tell(out.key, out.params, *problem(out.params))
+    assert out.key not in opt._pending  # type: ignore[attr-defined]
+
+
 def test_random_search_ignores_the_violation(tmp_path: Path) -> None:
     problem = _optimum_out_of_bounds
     told = _proposals("random", {}, 20, problem, tmp_path / "c")

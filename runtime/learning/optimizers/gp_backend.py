@@ -15,8 +15,9 @@ The acquisition (option `acquisition`):
   reports use). A candidate's expected hypervolume improvement is estimated from 128
   quasi-random draws of its posterior (scrambled Sobol, the same for every candidate), each
   improvement exact (`pareto.hypervolume_improvements_2d`). Suggestions still being evaluated
-  (several workers) join that front at their posterior means when predicted feasible (a
-  "kriging believer"), so the next one looks elsewhere. With one objective or more than two
+  (several workers) are believed to land at the models' means (a "kriging believer": the
+  models conditioned on them, and the front joined by those predicted feasible), so the next
+  one looks elsewhere. With one objective or more than two
   the acquisition is ParEGO's.
 - `parego` (Knowles 2006): a weight vector drawn on the simplex scalarises the normalised
   losses with the augmented Chebyshev function max_j w_j y_j + 0.05 sum_j w_j y_j; one GP
@@ -167,7 +168,8 @@ class GaussianProcessOptimizer(Optimizer):
         if self.acquisition == "ehvi" and y.shape[1] == 2:
             models = [self._model(x, y[:, j], derived_seed(self.seed, k, 5, j)) for j in range(2)]
             candidates = self._candidates(rng, x[self._front(models, x, feasible)])
-            score = self._ehvi(models, candidates, self._believed(x[feasible], constraint), k)
+            models, front_x = self._believe(models, constraint, x, y, x[feasible])
+            score = self._ehvi(models, candidates, front_x, k)
         else:
             weights = rng.dirichlet(np.ones(y.shape[1]))
             scalar = (weights * y).max(axis=1) + RHO * (weights * y).sum(axis=1)
@@ -196,19 +198,33 @@ class GaussianProcessOptimizer(Optimizer):
             front = front[np.linspace(0, len(front) - 1, 2 * BEST).round().astype(int)]
         return front
 
-    def _believed(
-        self, feasible_x: np.ndarray, constraint: GaussianProcessRegressor | None
-    ) -> np.ndarray:
-        """The feasible results and, as if their results were the models' means (a "kriging
-        believer"), the suggestions still being evaluated that are predicted feasible: with
-        several workers, the next suggestion then seeks an improvement over those too instead
-        of landing next to them."""
+    def _believe(
+        self,
+        models: list[GaussianProcessRegressor],
+        constraint: GaussianProcessRegressor | None,
+        x: np.ndarray,
+        y: np.ndarray,
+        feasible_x: np.ndarray,
+    ) -> tuple[list[GaussianProcessRegressor], np.ndarray]:
+        """A "kriging believer" for the suggestions still being evaluated (several workers):
+        the models conditioned as if their results were the models' means (same kernels, so
+        the uncertainty near them shrinks), and the feasible results joined by those predicted
+        feasible; the next suggestion then looks elsewhere instead of beside them."""
         if not self._pending:
-            return feasible_x
+            return models, feasible_x
+        from sklearn.gaussian_process import GaussianProcessRegressor
+
         pending = np.array([self._encode(p) for p in self._pending.values()])
+        xs = np.vstack([x, pending])
+        believed = [
+            GaussianProcessRegressor(m.kernel_, normalize_y=True, optimizer=None).fit(
+                xs, np.concatenate([y[:, j], m.predict(pending)])
+            )
+            for j, m in enumerate(models)
+        ]
         if constraint is not None:
             pending = pending[constraint.predict(pending) <= 0.0]
-        return np.vstack([feasible_x, pending]) if len(feasible_x) else pending
+        return believed, np.vstack([feasible_x, pending])
 
     def _ehvi(
         self,
