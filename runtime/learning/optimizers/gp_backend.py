@@ -116,7 +116,11 @@ class GaussianProcessOptimizer(Optimizer):
         return np.array([self._encode(self.space.sample_uniform(rng)) for _ in range(n)])
 
     # ---- the models ------------------------------------------------------------------------
-    def _model(self, x: np.ndarray, y: np.ndarray, seed: int) -> GaussianProcessRegressor:
+    def _model(
+        self, x: np.ndarray, y: np.ndarray, seed: int, *, centred: bool = True
+    ) -> GaussianProcessRegressor:
+        """A GP of y over x. `centred`: its prior mean is the mean of y (y normalised);
+        otherwise 0 (y as given; the kernel's amplitude is fitted)."""
         # imported here: importing scikit-learn sets OpenMP variables in os.environ, which
         # importing skilang must not (tests/test_packaging.py); running this back end may
         from sklearn.exceptions import ConvergenceWarning
@@ -127,14 +131,14 @@ class GaussianProcessOptimizer(Optimizer):
         kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
             length_scale=np.full(d, 0.3), length_scale_bounds=(1e-2, 1e2), nu=2.5
         ) + WhiteKernel(1e-2, (1e-6, 1.0))
-        gp = GaussianProcessRegressor(kernel, normalize_y=True, random_state=seed)
+        gp = GaussianProcessRegressor(kernel, normalize_y=centred, random_state=seed)
         rows = np.linspace(0, len(x) - 1, min(len(x), FIT_POINTS)).round().astype(int)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
             gp.fit(x[rows], y[rows])
         if len(rows) == len(x):
             return gp
-        full = GaussianProcessRegressor(gp.kernel_, normalize_y=True, optimizer=None)
+        full = GaussianProcessRegressor(gp.kernel_, normalize_y=centred, optimizer=None)
         return full.fit(x, y)
 
     def _suggestion(self, params: Params) -> Suggestion:
@@ -256,7 +260,11 @@ class GaussianProcessOptimizer(Optimizer):
             return None
         x = np.array([t[0] for t in told])
         v = np.array([t[1] for t in told], dtype=float)
-        return self._model(x, v, derived_seed(self.seed, k, 6))
+        # prior mean 0, the requirement's boundary: where no result is near, feasibility is a
+        # coin toss (P = 0.5), not the run's average (mostly infeasible after the design,
+        # which kept the search near its first feasible results: on peg, two of five seeds
+        # never tried the gentle searches that met the requirement with half the force)
+        return self._model(x, v, derived_seed(self.seed, k, 6), centred=False)
 
     def _candidates(self, rng: np.random.Generator, centres: np.ndarray) -> np.ndarray:
         """Uniform candidates, and perturbations of `centres` (the best results so far)."""
