@@ -337,9 +337,9 @@ def test_the_violation_steers_proposals_into_the_feasible_region(
 
 def test_gp_believes_the_suggestions_in_flight(tmp_path: Path) -> None:
     """With a suggestion out (several workers), `gp`'s models are conditioned on it at their
-    means: their uncertainty there shrinks (to about the noise level), so the next suggestion is not drawn next to it;
-    told, it is out of the models again. (The one out: the design's last point, where the
-    models of the 16 results before it are unsure.)"""
+    means: their uncertainty there shrinks (to about the noise level), so the next suggestion
+    is not drawn next to it; told, it is out of the models again. (The one out: the design's
+    last point, where the models of the 16 results before it are unsure.)"""
     opt = _make("gp", tmp_path, seed=5, initial_samples=17, candidates=300)
     problem = _landscape(0.5)
     _drive(opt, 16, 1, [], problem=problem)
