@@ -18,9 +18,7 @@ from typing import Any
 @cache
 def single_threaded_blas() -> None:
     """Limits every loaded BLAS library of this process to one thread (once per process)."""
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(limits=1, user_api="blas")
+    one_blas_thread()  # a threadpool_limits applies on creation; not undone here
 
 
 def one_blas_thread() -> AbstractContextManager[Any]:

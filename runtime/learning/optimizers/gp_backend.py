@@ -17,8 +17,7 @@ The acquisition (option `acquisition`):
   improvement exact (`pareto.hypervolume_improvements_2d`). Suggestions still being evaluated
   (several workers) are believed to land at the models' means (a "kriging believer": the
   models conditioned on them, and the front joined by those predicted feasible), so the next
-  one looks elsewhere. With one objective or more than two
-  the acquisition is ParEGO's.
+  one looks elsewhere. With one objective or more than two the acquisition is ParEGO's.
 - `parego` (Knowles 2006): a weight vector drawn on the simplex scalarises the normalised
   losses with the augmented Chebyshev function max_j w_j y_j + 0.05 sum_j w_j y_j; one GP
   models that scalar; the acquisition is the expected improvement over the best posterior mean
@@ -136,10 +135,18 @@ class GaussianProcessOptimizer(Optimizer):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
             gp.fit(x[rows], y[rows])
-        if len(rows) == len(x):
-            return gp
-        full = GaussianProcessRegressor(gp.kernel_, normalize_y=centred, optimizer=None)
-        return full.fit(x, y)
+        return gp if len(rows) == len(x) else self._condition(gp, x, y, centred=centred)
+
+    @staticmethod
+    def _condition(
+        model: GaussianProcessRegressor, x: np.ndarray, y: np.ndarray, *, centred: bool = True
+    ) -> GaussianProcessRegressor:
+        """`model`'s fitted kernel conditioned on (x, y), its hyperparameters kept."""
+        from sklearn.gaussian_process import GaussianProcessRegressor
+
+        return GaussianProcessRegressor(model.kernel_, normalize_y=centred, optimizer=None).fit(
+            x, y
+        )
 
     def _suggestion(self, params: Params) -> Suggestion:
         s = super()._suggestion(params)
@@ -216,14 +223,10 @@ class GaussianProcessOptimizer(Optimizer):
         feasible; the next suggestion then looks elsewhere instead of beside them."""
         if not self._pending:
             return models, feasible_x
-        from sklearn.gaussian_process import GaussianProcessRegressor
-
         pending = np.array([self._encode(p) for p in self._pending.values()])
         xs = np.vstack([x, pending])
         believed = [
-            GaussianProcessRegressor(m.kernel_, normalize_y=True, optimizer=None).fit(
-                xs, np.concatenate([y[:, j], m.predict(pending)])
-            )
+            self._condition(m, xs, np.concatenate([y[:, j], m.predict(pending)]))
             for j, m in enumerate(models)
         ]
         if constraint is not None:
@@ -234,14 +237,14 @@ class GaussianProcessOptimizer(Optimizer):
         self,
         models: list[GaussianProcessRegressor],
         candidates: np.ndarray,
-        feasible_x: np.ndarray,
+        front_x: np.ndarray,
         k: int,
     ) -> np.ndarray:
-        """Monte-Carlo expected hypervolume improvement of each candidate over the posterior
-        means' front of the feasible results (an empty front: the improvement over none)."""
+        """Monte-Carlo expected hypervolume improvement of each candidate over the front of
+        the posterior means at `front_x` (an empty front: the improvement over none)."""
         ref = np.full(2, REFERENCE)
-        if len(feasible_x):
-            means = np.column_stack([m.predict(feasible_x) for m in models])
+        if len(front_x):
+            means = np.column_stack([m.predict(front_x) for m in models])
         else:
             means = np.empty((0, 2))
         mu, sigma = zip(*(m.predict(candidates, return_std=True) for m in models), strict=True)
