@@ -29,6 +29,7 @@ from skilang.runtime.learning.pareto import reference_point
 from skilang.runtime.learning.records import RunDirectory
 from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.learning.summary import front_of, hypervolume_curve, loss_matrix
+from skilang.runtime.learning.validation import read_validation
 
 from skilang.compiler import compile_file
 
@@ -85,6 +86,7 @@ def main() -> int:
         names = [o.name for o in objectives]
         required = compiled.scenario.require_success
         runs: dict[tuple[str, int], list] = {}
+        validated: dict[tuple[str, int], dict] = {}
         timing: dict[tuple[str, int], float] = {}
         for optimizer in args.optimizers:
             for seed in args.seeds:
@@ -109,6 +111,8 @@ def main() -> int:
                     continue
                 rows = directory.read()[: budgets[task]]
                 runs[optimizer, seed] = [ev for ev, _ in rows]
+                if (v := read_validation(out, "known")) is not None:
+                    validated[optimizer, seed] = v
                 timing[optimizer, seed] = sum(t for _, t in rows) / max(len(rows), 1)
         if not runs:
             continue
@@ -148,6 +152,19 @@ def main() -> int:
                 sum(e.feasible(required) for e in runs[optimizer, s]) / len(runs[optimizer, s])
                 for s in seeds
             ]
+            # `skilang validate` of the front as it was then (its evaluations stated)
+            row["validated"] = {
+                s: {
+                    "front_at": validated[optimizer, s]["front_evaluations"],
+                    "episodes": validated[optimizer, s]["episodes_per_solution"],
+                    "solutions": len(validated[optimizer, s]["solutions"]),
+                    "meet_requirement": sum(
+                        bool(x["meets_requirement"]) for x in validated[optimizer, s]["solutions"]
+                    ),
+                }
+                for s in seeds
+                if (optimizer, s) in validated
+            }
             table[optimizer] = row
         results[task] = table
         need = "none" if required is None else f"success >= {required:g}"
@@ -164,6 +181,16 @@ def main() -> int:
                 + "".join(f"{row.get(c, float('nan')):>12.4g}" for c in cols)  # type: ignore[attr-defined]
                 + f"{row['optimizer_s_per_eval']:>12.4f}"  # type: ignore[index]
             )
+        for optimizer in (o for o in args.optimizers if o in table):
+            checked = list(table[optimizer]["validated"].values())  # type: ignore[index]
+            if checked:
+                print(
+                    f"  {optimizer}: validated fronts (seeds {len(checked)}, fronts at"
+                    f" {sorted({c['front_at'] for c in checked})} evaluations,"
+                    f" {checked[0]['episodes']} fresh episodes each):"
+                    f" {sum(c['meet_requirement'] for c in checked)} of"
+                    f" {sum(c['solutions'] for c in checked)} solutions meet {need}"
+                )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps(results, indent=2))
     return 0
