@@ -145,7 +145,7 @@ REWARD_TERMS: dict[str, TermSpec] = {
 
 #: What `optimizer default` (and a learn block without an optimizer) means: the back end that
 #: benchmarks/optimizer_bench.py chose (docs/learning.md).
-DEFAULT_OPTIMIZER = "optuna"
+DEFAULT_OPTIMIZER = "gp"
 
 #: The optimiser back ends and their options: the one source of their names (the runtime's
 #: back ends are exactly these, `default` an alias of DEFAULT_OPTIMIZER).

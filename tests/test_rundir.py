@@ -327,13 +327,15 @@ def test_an_unreadable_run_json_is_located(tmp_path: Path, text: str, expected: 
 
 
 def test_older_run_json_stays_readable(tmp_path: Path) -> None:
+    from skilang.schema import DEFAULT_OPTIMIZER
+
     old = _settings()
     for field in ("executor", "address", "recorded"):
         del old[field]
     old["optimizer"] = "default"
     (tmp_path / "run.json").write_text(json.dumps(old))
     got = RunDirectory.read_settings(tmp_path)
-    assert (got.executor, got.recorded, got.optimizer) == ("local", 0, "optuna")
+    assert (got.executor, got.recorded, got.optimizer) == ("local", 0, DEFAULT_OPTIMIZER)
 
 
 def test_rows_lost_from_the_file_are_not_silently_rerun(space: SearchSpace, tmp_path: Path) -> None:
