@@ -49,6 +49,16 @@ def _backend(spec: str, initial: int) -> tuple[str, dict[str, object]]:
     return backend, options
 
 
+def _validated_counts(validation: dict) -> dict[str, int]:
+    """How many of a validated front's solutions met the task's requirement."""
+    solutions = validation["solutions"]
+    return {
+        "episodes": validation["episodes_per_solution"],
+        "solutions": len(solutions),
+        "meet_requirement": sum(bool(s["meets_requirement"]) for s in solutions),
+    }
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", nargs="+", default=["peg_in_hole", "push"])
@@ -111,7 +121,9 @@ def main() -> int:
                     continue
                 rows = directory.read()[: budgets[task]]
                 runs[optimizer, seed] = [ev for ev, _ in rows]
-                if (v := read_validation(out, "known")) is not None:
+                # `skilang validate` of this front (one of a shorter run's front is stale)
+                v = read_validation(out, "known")
+                if v is not None and v["front_evaluations"] == len(rows):
                     validated[optimizer, seed] = v
                 timing[optimizer, seed] = sum(t for _, t in rows) / max(len(rows), 1)
         if not runs:
@@ -152,16 +164,8 @@ def main() -> int:
                 sum(e.feasible(required) for e in runs[optimizer, s]) / len(runs[optimizer, s])
                 for s in seeds
             ]
-            # `skilang validate` of the front as it was then (its evaluations stated)
             row["validated"] = {
-                s: {
-                    "front_at": validated[optimizer, s]["front_evaluations"],
-                    "episodes": validated[optimizer, s]["episodes_per_solution"],
-                    "solutions": len(validated[optimizer, s]["solutions"]),
-                    "meet_requirement": sum(
-                        bool(x["meets_requirement"]) for x in validated[optimizer, s]["solutions"]
-                    ),
-                }
+                s: _validated_counts(validated[optimizer, s])
                 for s in seeds
                 if (optimizer, s) in validated
             }
@@ -185,9 +189,8 @@ def main() -> int:
             checked = list(table[optimizer]["validated"].values())  # type: ignore[index]
             if checked:
                 print(
-                    f"  {optimizer}: validated fronts (seeds {len(checked)}, fronts at"
-                    f" {sorted({c['front_at'] for c in checked})} evaluations,"
-                    f" {checked[0]['episodes']} fresh episodes each):"
+                    f"  {optimizer}: validated fronts of {len(checked)} seeds"
+                    f" ({sorted({c['episodes'] for c in checked})} fresh episodes per solution):"
                     f" {sum(c['meet_requirement'] for c in checked)} of"
                     f" {sum(c['solutions'] for c in checked)} solutions meet {need}"
                 )
