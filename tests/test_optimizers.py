@@ -335,6 +335,43 @@ def test_the_violation_steers_proposals_into_the_feasible_region(
     assert told > blind + 0.1, (told, blind)
 
 
+def _needle(p: Params) -> tuple[list[float], float | None]:
+    """Objectives whose Pareto set is x in [0.55, 0.65]; a requirement met only there, every
+    result elsewhere failing alike (a flat violation: success 0 in every world)."""
+    x = float(p["a.x"])
+    losses = [(x - 0.55) ** 2 + 0.01 * int(p["a.n"]), (x - 0.65) ** 2 + 0.1 * (p["a.c"] == "u")]
+    return losses, -0.1 if abs(x - 0.6) <= 0.08 else 0.9
+
+
+def test_gp_follows_the_objectives_while_nothing_is_feasible(tmp_path: Path) -> None:
+    """Before its first feasible result `gp` weights the objectives' improvement by the
+    probability of feasibility; the probability alone would fill the space (every result
+    failed alike), landing in the narrow feasible band about once in 10 proposals."""
+    opt = _make("gp", tmp_path, budget=DESIGN + 10, seed=9, initial_samples=DESIGN, candidates=300)
+    proposals = _drive(opt, DESIGN + 10, 1, [], problem=_needle)
+    assert all(_needle(p)[1] > 0 for p in proposals[:DESIGN])  # the design missed it
+    feasible = sum(_needle(p)[1] <= 0 for p in proposals[DESIGN:])
+    assert feasible >= 5, feasible
+
+
+def _trap(p: Params) -> tuple[list[float], float | None]:
+    """Objectives whose Pareto set (x in [0.5, 0.8]) never meets the requirement, met only for
+    x in [-0.9, -0.6]; every result elsewhere failing alike."""
+    x = float(p["a.x"])
+    losses = [(x - 0.5) ** 2 + 0.01 * int(p["a.n"]), (x - 0.8) ** 2 + 0.1 * (p["a.c"] == "u")]
+    return losses, -0.1 if -0.9 <= x <= -0.6 else 0.9
+
+
+def test_gp_is_not_held_by_an_infeasible_optimum_of_the_objectives(tmp_path: Path) -> None:
+    """Led by the objectives alone, `gp` would stay at their infeasible optimum; every other
+    suggestion before a first feasible result is uniform, and one lands in the band."""
+    opt = _make("gp", tmp_path, budget=DESIGN + 20, seed=1, initial_samples=DESIGN, candidates=300)
+    proposals = _drive(opt, DESIGN + 20, 1, [], problem=_trap)
+    assert all(_trap(p)[1] > 0 for p in proposals[:DESIGN])  # the design missed it
+    assert any(_trap(p)[1] <= 0 for p in proposals[DESIGN:])
+    assert sum(float(p["a.x"]) >= 0.3 for p in proposals[DESIGN:]) >= 5  # the objectives lead, too
+
+
 def test_gp_believes_the_suggestions_in_flight(tmp_path: Path) -> None:
     """With a suggestion out (several workers), `gp`'s models are conditioned on it at their
     means: their uncertainty there shrinks (to about the noise level), so the next suggestion

@@ -5,7 +5,11 @@ every model here has a noise term: a GP (scikit-learn: Matern 5/2 with a length 
 parameter, plus a white-noise kernel whose level is fitted) over the parameters, scaled to
 [0, 1] (choices one-hot). With a success requirement one GP models the results' violations
 (required - success rate) and every acquisition is multiplied by the probability of
-feasibility; until a result is feasible that probability alone is maximised.
+feasibility (added, in logarithms). Until a result is feasible the improvement is measured
+against the results' own front, infeasible as they are (HyperMapper, too, searches on the
+objectives until it has a feasible result): where every result failed alike the violations
+rank nothing, and the objectives, which reward getting closer to the task's goal, lead; every
+other suggestion until then is uniform, as the objectives' optimum may be infeasible.
 
 The acquisition (option `acquisition`):
 - `ehvi` (the default; two objectives): one GP per objective, on losses normalised to [0, 1]
@@ -116,7 +120,12 @@ class GaussianProcessOptimizer(Optimizer):
 
     # ---- the models ------------------------------------------------------------------------
     def _model(
-        self, x: np.ndarray, y: np.ndarray, seed: int, *, centred: bool = True
+        self,
+        x: np.ndarray,
+        y: np.ndarray,
+        seed: int,
+        *,
+        centred: bool = True,
     ) -> GaussianProcessRegressor:
         """A GP of y over x. `centred`: its prior mean is the mean of y (y normalised);
         otherwise 0 (y as given; the kernel's amplitude is fitted)."""
@@ -175,11 +184,23 @@ class GaussianProcessOptimizer(Optimizer):
         low, high = y.min(axis=0), y.max(axis=0)
         y = (y - low) / np.where(high > low, high - low, 1.0)
         feasible = np.array([v is None or v <= 0.0 for _, _, v in done])
+        # the results whose front is to improve: the feasible ones. While none is, all of
+        # them, and the objectives alone lead: a GP of violations that are all alike (success
+        # 0 in every world) is sure of infeasibility everywhere near the results and ranks the
+        # candidates by their distance from them, which sent every suggestion to a corner of
+        # the cube (push: one seed of five found nothing feasible in 100 evaluations while the
+        # objectives' best candidate lay beside the feasible region)
+        bar = x[feasible] if feasible.any() else x
         constraint = self._constraint(k)
+        if constraint is not None and not feasible.any() and k % 2:
+            # ...but the objectives may also lead to a region that never meets the requirement
+            # (push: 70 suggestions at one infeasible optimum), so every other one is uniform,
+            # which bounds the wait for a first feasible result by twice random search's
+            return self.space.sample_uniform(rng)
         if self.acquisition == "ehvi" and y.shape[1] == 2:
             models = [self._model(x, y[:, j], derived_seed(self.seed, k, 5, j)) for j in range(2)]
             candidates = self._candidates(rng, x[self._front(models, x, feasible)])
-            models, front_x = self._believe(models, constraint, x, y, x[feasible])
+            models, front_x = self._believe(models, constraint, x, y, bar)
             score = self._ehvi(models, candidates, front_x, k)
         else:
             weights = rng.dirichlet(np.ones(y.shape[1]))
@@ -187,13 +208,14 @@ class GaussianProcessOptimizer(Optimizer):
             model = self._model(x, scalar, derived_seed(self.seed, k, 5))
             candidates = self._candidates(rng, x[np.argsort(model.predict(x))[:BEST]])
             mu, sigma = model.predict(candidates, return_std=True)
-            pool = x[feasible] if feasible.any() else x
-            score = self._improvement(mu, sigma, float(model.predict(pool).min()))
-        if constraint is not None:
+            score = self._improvement(mu, sigma, float(model.predict(bar).min()))
+        if constraint is not None and feasible.any():
             vm, vs = constraint.predict(candidates, return_std=True)
-            p_feasible = norm.cdf(-vm / np.maximum(vs, 1e-9))
-            # nothing feasible yet, or no improvement left to expect: feasibility first
-            score = score * p_feasible if feasible.any() and score.max() > 0 else p_feasible
+            # the improvement weighted by feasibility, in logarithms: both may be far below
+            # float resolution far from the feasible results and still rank candidates there
+            log_feasible = norm.logcdf(-vm / np.maximum(vs, 1e-9))
+            with np.errstate(divide="ignore"):
+                score = np.log(score) + log_feasible if score.max() > 0 else log_feasible
         return self._decode(candidates[int(np.argmax(score))])
 
     @staticmethod
