@@ -25,13 +25,14 @@ from pathlib import Path
 
 import numpy as np
 from skilang.runtime.learning.loop import learn
-from skilang.runtime.learning.pareto import reference_point
+from skilang.runtime.learning.pareto import hypervolume, reference_point
 from skilang.runtime.learning.records import RunDirectory
 from skilang.runtime.learning.space import SearchSpace
-from skilang.runtime.learning.summary import front_of, hypervolume_curve, loss_matrix
+from skilang.runtime.learning.summary import as_losses, front_of, hypervolume_curve, loss_matrix
 from skilang.runtime.learning.validation import read_validation
 
 from skilang.compiler import compile_file
+from skilang.model import Objective
 
 ROOT = Path(__file__).resolve().parent.parent
 CHECKPOINTS = (50, 100, 200, 400)
@@ -49,13 +50,20 @@ def _backend(spec: str, initial: int) -> tuple[str, dict[str, object]]:
     return backend, options
 
 
-def _validated_counts(validation: dict) -> dict[str, int]:
-    """How many of a validated front's solutions met the task's requirement."""
+def _validated_counts(
+    validation: dict, objectives: list[Objective], reference: np.ndarray
+) -> dict[str, float]:
+    """How many of a validated front's solutions met the task's requirement, and the
+    hypervolume of those, at their objectives' means over the fresh worlds: what the operator
+    gets, where the learning figure also rewards an evaluation's lucky worlds."""
     solutions = validation["solutions"]
+    met = [s for s in solutions if s["meets_requirement"]]
+    losses = np.array([as_losses(s["objectives"], objectives) for s in met], dtype=float)
     return {
         "episodes": validation["episodes_per_solution"],
         "solutions": len(solutions),
-        "meet_requirement": sum(bool(s["meets_requirement"]) for s in solutions),
+        "meet_requirement": len(met),
+        "hypervolume": hypervolume(losses.reshape(len(met), len(objectives)), reference),
     }
 
 
@@ -165,7 +173,7 @@ def main() -> int:
                 for s in seeds
             ]
             row["validated"] = {
-                s: _validated_counts(validated[optimizer, s])
+                s: _validated_counts(validated[optimizer, s], objectives, ref)
                 for s in seeds
                 if (optimizer, s) in validated
             }
@@ -188,11 +196,15 @@ def main() -> int:
         for optimizer in (o for o in args.optimizers if o in table):
             checked = list(table[optimizer]["validated"].values())  # type: ignore[index]
             if checked:
+                volumes = [c["hypervolume"] for c in checked]
                 print(
                     f"  {optimizer}: validated fronts of {len(checked)} seeds"
                     f" ({sorted({c['episodes'] for c in checked})} fresh episodes per solution):"
                     f" {sum(c['meet_requirement'] for c in checked)} of"
-                    f" {sum(c['solutions'] for c in checked)} solutions meet {need}"
+                    f" {sum(c['solutions'] for c in checked)} solutions meet {need};"
+                    " their hypervolume at the validated means: median"
+                    f" {statistics.median(volumes):.4g} (per seed"
+                    f" {', '.join(f'{v:.4g}' for v in volumes)})"
                 )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps(results, indent=2))

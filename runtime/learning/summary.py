@@ -24,10 +24,12 @@ from skilang.model import Objective
 
 def losses_of(ev: Evaluation, objectives: list[Objective]) -> list[float]:
     """An evaluation's objectives as losses (maximised ones negated)."""
-    return [
-        -ev.objectives[o.name] if o.direction == "maximize" else ev.objectives[o.name]
-        for o in objectives
-    ]
+    return as_losses(ev.objectives, objectives)
+
+
+def as_losses(values: dict[str, float], objectives: list[Objective]) -> list[float]:
+    """Objective values by name as losses (maximised ones negated)."""
+    return [-values[o.name] if o.direction == "maximize" else values[o.name] for o in objectives]
 
 
 def loss_matrix(evaluations: list[Evaluation], objectives: list[Objective]) -> np.ndarray:
