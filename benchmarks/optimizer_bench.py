@@ -29,7 +29,7 @@ from skilang.runtime.learning.pareto import hypervolume, reference_point
 from skilang.runtime.learning.records import RunDirectory
 from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.learning.summary import as_losses, front_of, hypervolume_curve, loss_matrix
-from skilang.runtime.learning.validation import read_validation
+from skilang.runtime.learning.validation import path_of, read_validation
 
 from skilang.compiler import compile_file
 from skilang.model import Objective
@@ -65,6 +65,16 @@ def _validated_counts(
         "meet_requirement": len(met),
         "hypervolume": hypervolume(losses.reshape(len(met), len(objectives)), reference),
     }
+
+
+def _keep_validation(out: Path, evaluations: int) -> None:
+    """Before a run grows, move the validation of its present front (`skilang validate`
+    writes one file per start set, which a later validation would replace) to
+    `at-<evaluations>/`, where the report still finds it for that budget."""
+    v = read_validation(out, "known") if evaluations else None
+    if v is not None and v["front_evaluations"] == evaluations:
+        (out / f"at-{evaluations}").mkdir(exist_ok=True)
+        path_of(out, "known").rename(path_of(out / f"at-{evaluations}", "known"))
 
 
 def main() -> int:
@@ -114,6 +124,7 @@ def main() -> int:
                 done = len(directory.read()) if directory.evaluations_path.exists() else 0
                 if done < budgets[task] and not args.report:
                     print(f"{task} {optimizer} seed {seed}: running", file=sys.stderr)
+                    _keep_validation(out, done)
                     learn(
                         str(ROOT / "tasks" / f"{task}.sk"),
                         out=None if done else out,
@@ -129,10 +140,13 @@ def main() -> int:
                     continue
                 rows = directory.read()[: budgets[task]]
                 runs[optimizer, seed] = [ev for ev, _ in rows]
-                # `skilang validate` of this front (one of a shorter run's front is stale)
-                v = read_validation(out, "known")
-                if v is not None and v["front_evaluations"] == len(rows):
-                    validated[optimizer, seed] = v
+                # `skilang validate` of this front (one of a shorter run's front is stale);
+                # the validation of an earlier front is kept in `at-<evaluations>/`
+                for folder in (out, out / f"at-{len(rows)}"):
+                    v = read_validation(folder, "known")
+                    if v is not None and v["front_evaluations"] == len(rows):
+                        validated[optimizer, seed] = v
+                        break
                 timing[optimizer, seed] = sum(t for _, t in rows) / max(len(rows), 1)
         if not runs:
             continue
