@@ -71,7 +71,7 @@ def _keep_validation(out: Path, evaluations: int) -> None:
     """Before a run grows, move the validation of its present front (`skilang validate`
     writes one file per start set, which a later validation would replace) to
     `at-<evaluations>/`, where the report still finds it for that budget."""
-    v = read_validation(out, "known") if evaluations else None
+    v = read_validation(out, "known")
     if v is not None and v["front_evaluations"] == evaluations:
         (out / f"at-{evaluations}").mkdir(exist_ok=True)
         path_of(out, "known").rename(path_of(out / f"at-{evaluations}", "known"))

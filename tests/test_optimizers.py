@@ -344,9 +344,9 @@ def _needle(p: Params) -> tuple[list[float], float | None]:
 
 
 def test_gp_follows_the_objectives_while_nothing_is_feasible(tmp_path: Path) -> None:
-    """Before its first feasible result `gp` weights the objectives' improvement by the
-    probability of feasibility; the probability alone would fill the space (every result
-    failed alike), landing in the narrow feasible band about once in 10 proposals."""
+    """Before its first feasible result the objectives lead `gp` (every other suggestion
+    aside); the probability of feasibility alone would fill the space (every result failed
+    alike), landing in the narrow feasible band about once in 10 proposals."""
     opt = _make("gp", tmp_path, budget=DESIGN + 10, seed=9, initial_samples=DESIGN, candidates=300)
     proposals = _drive(opt, DESIGN + 10, 1, [], problem=_needle)
     assert all(_needle(p)[1] > 0 for p in proposals[:DESIGN])  # the design missed it

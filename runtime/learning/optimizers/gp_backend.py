@@ -120,12 +120,7 @@ class GaussianProcessOptimizer(Optimizer):
 
     # ---- the models ------------------------------------------------------------------------
     def _model(
-        self,
-        x: np.ndarray,
-        y: np.ndarray,
-        seed: int,
-        *,
-        centred: bool = True,
+        self, x: np.ndarray, y: np.ndarray, seed: int, *, centred: bool = True
     ) -> GaussianProcessRegressor:
         """A GP of y over x. `centred`: its prior mean is the mean of y (y normalised);
         otherwise 0 (y as given; the kernel's amplitude is fitted)."""
@@ -191,12 +186,12 @@ class GaussianProcessOptimizer(Optimizer):
         # the cube (push: one seed of five found nothing feasible in 100 evaluations while the
         # objectives' best candidate lay beside the feasible region)
         bar = x[feasible] if feasible.any() else x
-        constraint = self._constraint(k)
-        if constraint is not None and not feasible.any() and k % 2:
+        if not feasible.any() and k % 2:
             # ...but the objectives may also lead to a region that never meets the requirement
             # (push: 70 suggestions at one infeasible optimum), so every other one is uniform,
             # which bounds the wait for a first feasible result by twice random search's
             return self.space.sample_uniform(rng)
+        constraint = self._constraint(k)
         if self.acquisition == "ehvi" and y.shape[1] == 2:
             models = [self._model(x, y[:, j], derived_seed(self.seed, k, 5, j)) for j in range(2)]
             candidates = self._candidates(rng, x[self._front(models, x, feasible)])
