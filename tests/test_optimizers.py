@@ -12,10 +12,12 @@ import importlib.util
 import json
 import re
 import shutil
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -23,8 +25,10 @@ from skilang.runtime.learning.optimizers import (
     Optimizer,
     OptimizerError,
     check_options,
+    gp_backend,
     make_optimizer,
 )
+from skilang.runtime.learning.optimizers.gp_backend import latent
 from skilang.runtime.learning.optimizers.hypermapper_backend import (
     HyperMapperOptimizer,
     hypermapper_names,
@@ -456,3 +460,37 @@ def test_hypermapper_constrained_resumes_before_and_after_its_feasibility_restar
         for p in full[:cut]:
             resumed.observe(p, *_constrained(p))
         assert _drive(resumed, 8, 1, full[:cut], problem=_constrained) == full, cut
+
+
+def _noisy(p: Params) -> tuple[list[float], float | None]:
+    """`_landscape(0.5)` with noise (standard deviation 0.05, a function of the parameters)."""
+    losses, violation = _landscape(0.5)(p)
+    rng = np.random.default_rng(zlib.crc32(repr(sorted(p.items())).encode()))
+    return [v + rng.normal(0.0, 0.05) for v in losses], violation
+
+
+def test_gp_asks_about_the_noise_free_function(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A result evaluated many times is known: the noise-free posterior is sure of it there
+    and the expected hypervolume improvement over a front holding it is next to nothing,
+    while a new noisy result's deviation (scikit-learn's predict) keeps the noise. Counted with
+    the noise, the best result keeps the improvement a lucky draw would bring, and is
+    proposed again and again (peg: up to 46 of a run's last 55 suggestions at one point)."""
+    opt = _make("gp", tmp_path, seed=3, initial_samples=DESIGN, candidates=300)
+    _drive(opt, DESIGN, 1, [], problem=_noisy)
+    best = {"a.x": 0.6, "a.n": 0, "a.c": "v"}  # on the Pareto set, lowest in both losses
+    for i in range(12):
+        losses, violation = _landscape(0.5)(best)
+        noise = np.random.default_rng(i).normal(0.0, 0.05, 2)
+        opt.observe(best, [v + e for v, e in zip(losses, noise, strict=True)], violation)
+    x = np.array([opt._encode(p) for p, _, _ in opt.history])  # type: ignore[attr-defined]
+    y = np.array([losses for _, losses, _ in opt.history])
+    y = (y - y.min(axis=0)) / (y.max(axis=0) - y.min(axis=0))
+    models = [opt._model(x, y[:, j], j) for j in range(2)]  # type: ignore[attr-defined]
+    at = opt._encode(best)[None, :]  # type: ignore[attr-defined]
+    for model in models:
+        assert latent(model, at)[1][0] < 0.5 * model.predict(at, return_std=True)[1][0]
+    known = opt._ehvi(models, at, at, 0)[0]  # type: ignore[attr-defined]
+    monkeypatch.setattr(gp_backend, "latent", lambda m, x: m.predict(x, return_std=True))
+    assert known < 0.5 * opt._ehvi(models, at, at, 0)[0]  # type: ignore[attr-defined]

@@ -27,6 +27,10 @@ The acquisition (option `acquisition`):
   models that scalar; the acquisition is the expected improvement over the best posterior mean
   among the feasible results.
 
+Every acquisition asks about the noise-free functions (the posterior without the fitted
+noise: `latent`): a result's noise is no improvement to be had, and counted as one it kept
+the search on its best noisy result.
+
 The acquisition is maximised over random candidates and perturbations of the best results
 (for `ehvi`, the points of the front). Reproducible and resumable: suggestion k's weights,
 candidates, draws and model seeds are functions of (seed, k), and the models are fitted on the
@@ -68,6 +72,19 @@ DRAWS = 128
 FIT_POINTS = 150
 #: The reference point of the normalised losses (worst + 10 % of the range).
 REFERENCE = 1.1
+
+
+def latent(model: GaussianProcessRegressor, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The posterior mean and standard deviation at x of the noise-free function, not of a
+    new noisy result (scikit-learn's std includes the fitted white noise).
+
+    What the acquisitions ask about: with the noise counted, the best result so far always
+    keeps the improvement a lucky draw would bring, and is proposed again and again (peg, 5
+    seeds: 18-46 of the last 55 suggestions of 100 within 0.4 N, 2.5 mm and 5 mm/s of one
+    point; 6-27 without the noise)."""
+    mean, std = model.predict(x, return_std=True)
+    noise = model.kernel_.k2.noise_level * float(np.ravel(model._y_train_std)[0]) ** 2
+    return mean, np.sqrt(np.maximum(std**2 - noise, 0.0))
 
 
 class GaussianProcessOptimizer(Optimizer):
@@ -202,10 +219,10 @@ class GaussianProcessOptimizer(Optimizer):
             scalar = (weights * y).max(axis=1) + RHO * (weights * y).sum(axis=1)
             model = self._model(x, scalar, derived_seed(self.seed, k, 5))
             candidates = self._candidates(rng, x[np.argsort(model.predict(x))[:BEST]])
-            mu, sigma = model.predict(candidates, return_std=True)
+            mu, sigma = latent(model, candidates)
             score = self._improvement(mu, sigma, float(model.predict(bar).min()))
         if constraint is not None and feasible.any():
-            vm, vs = constraint.predict(candidates, return_std=True)
+            vm, vs = latent(constraint, candidates)
             # the improvement weighted by feasibility, in logarithms: both may be far below
             # float resolution far from the feasible results and still rank candidates there
             log_feasible = norm.logcdf(-vm / np.maximum(vs, 1e-9))
@@ -264,7 +281,7 @@ class GaussianProcessOptimizer(Optimizer):
             means = np.column_stack([m.predict(front_x) for m in models])
         else:
             means = np.empty((0, 2))
-        mu, sigma = zip(*(m.predict(candidates, return_std=True) for m in models), strict=True)
+        mu, sigma = zip(*(latent(m, candidates) for m in models), strict=True)
         mu_c, sigma_c = np.column_stack(mu), np.column_stack(sigma)
         sobol = qmc.Sobol(2, scramble=True, seed=derived_seed(self.seed, k, 7))
         z = norm.ppf(np.clip(sobol.random(DRAWS), 1e-6, 1 - 1e-6))  # (DRAWS, 2)
