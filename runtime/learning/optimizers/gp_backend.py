@@ -83,6 +83,7 @@ def latent(model: GaussianProcessRegressor, x: np.ndarray) -> tuple[np.ndarray, 
     seeds: 18-46 of the last 55 suggestions of 100 within 0.4 N, 2.5 mm and 5 mm/s of one
     point; 6-27 without the noise)."""
     mean, std = model.predict(x, return_std=True)
+    # k2: the WhiteKernel `_model` adds; predict scales variances by the targets' variance
     noise = model.kernel_.k2.noise_level * float(np.ravel(model._y_train_std)[0]) ** 2
     return mean, np.sqrt(np.maximum(std**2 - noise, 0.0))
 
