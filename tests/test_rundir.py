@@ -494,11 +494,13 @@ def test_a_kill_in_mid_write_is_repaired_and_the_row_rerun(tmp_path: Path) -> No
 @pytest.mark.parametrize("optimizer", ["random", "optuna"])
 def test_a_resumed_two_worker_run_repeats_nothing(tmp_path: Path, optimizer: str) -> None:
     """kill -9 of the whole process group in mid-run (2 workers, evaluations in flight), then
-    --resume: ids 0..n-1, each once, and no parameter set evaluated twice."""
-    out = tmp_path / "run"
+    --resume: ids 0..n-1, each once, and no parameter set evaluated twice. The budget leaves
+    room for the evaluations that finish between the poll that sees 5 rows and the kill (a fast
+    machine ran all of 14 in that gap)."""
+    out, total = tmp_path / "run", 60
     learner = subprocess.Popen(
         [sys.executable, "-m", "skilang.cli", "learn", PEG, "--worlds", "1", "--episode", "0.2",
-         "--optimizer", optimizer, "--out", str(out), "--quiet", "--evaluations", "14",
+         "--optimizer", optimizer, "--out", str(out), "--quiet", "--evaluations", str(total),
          "--workers", "2"],
         cwd=ROOT, start_new_session=True,
     )  # fmt: skip
@@ -506,12 +508,12 @@ def test_a_resumed_two_worker_run_repeats_nothing(tmp_path: Path, optimizer: str
     os.killpg(learner.pid, signal.SIGKILL)
     learner.wait()
     before = rows(out)
-    assert 5 <= len(before) < 14
+    assert 5 <= len(before) < total
     resumed = skilang("learn", "--resume", str(out), "--quiet")
     assert resumed.returncode == 0, resumed.stderr
     after = rows(out)
     assert after[: len(before)] == before
-    assert [int(r["id"]) for r in after] == list(range(14))
+    assert [int(r["id"]) for r in after] == list(range(total))
     names = [k for k in after[0] if k.startswith("peg_insertion.")]
     sets = [tuple(r[n] for n in names) for r in after]
     assert len(set(sets)) == len(sets)
