@@ -152,8 +152,12 @@ def test_a_run_started_stopped_and_resumed_from_the_console(
     assert stopped.status_code == 200, stopped.text
     _wait(lambda: lock_holder(run) is None, 60)
     done = len(rows(run))
+    # the budget runs out in ~35 s of these tiny evaluations, inside the wait: a stop that did
+    # not reach the learner shows as 400 rows, and the learner's log says what it did
+    log = (run / "console.log").read_text(errors="replace")[-3000:]
+    assert done < 400, f"the learner was not stopped; its log:\n{log}"
     doc = client.get("/api/run", params={"path": r.json()["run"]}).json()
-    assert doc["status"]["state"] == "stopped" and len(doc["evaluations_list"]) == done
+    assert doc["status"]["state"] == "stopped" and len(doc["evaluations_list"]) == done, log
     assert client.post("/api/run/stop", json={"run": r.json()["run"]}).status_code == 409
 
     # two tabs resume at once: one learner, the other request is refused
