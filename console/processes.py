@@ -165,6 +165,7 @@ def log_tail(folder: Path, lines: int = 8) -> str:
 
 def interrupt(pid: int) -> None:
     """Asks the learner `pid` to stop as Ctrl-C does: it records what is done and exits, and
-    the run resumes later."""
+    the run resumes later. SIGTERM, which `skilang` takes as Ctrl-C: a SIGINT that lands in an
+    OSQP solve is OSQP's, and the episode goes on: the test suite saw a stop lost so."""
     if alive(pid):
-        os.kill(pid, signal.SIGINT)
+        os.kill(pid, signal.SIGTERM)

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -364,6 +366,10 @@ def _cmd_compile(args: argparse.Namespace) -> int:
     return 0
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
     # The built-in commands do not need the plugins' parsers (looking them up costs ~20 ms).
@@ -375,6 +381,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         import gc
 
         gc.enable()
+    # SIGTERM stops a command as Ctrl-C does (a learner records what is done and can resume).
+    # The console stops its learners with it: native solvers may take SIGINT for themselves
+    # (OSQP's solve installs its own handler and drops a Ctrl-C that lands there), never SIGTERM.
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _interrupt) if main_thread else None
     try:
         return int(args.func(args))
     except BrokenPipeError:
@@ -382,6 +393,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:  # main() called in-process (tests) leaves the caller's
+            signal.signal(signal.SIGTERM, previous)
 
 
 def entry() -> None:

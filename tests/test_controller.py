@@ -672,3 +672,29 @@ def test_rotation_past_the_joint_range_respects_position_limits(
     assert np.all(ep.q_max <= POSITION_LIMITS - 0.05 + 2e-3), ep.q_max
     assert_within_limits(ep)
     assert ep.paths.count("relaxed") <= 0.02 * len(ep.paths)
+
+
+def test_a_ctrl_c_inside_an_osqp_solve_reaches_python() -> None:
+    """OSQP's solve takes SIGINT with a handler of its own and reports it as the status
+    "interrupted": the backend hands it back, so Ctrl-C stops an episode mid-solve. (A solve
+    that never terminates, so the signal is sure to land inside it.)"""
+    import os
+    import signal
+    import threading
+
+    from skilang.runtime.control.problem import QPProblem
+    from skilang.runtime.control.qp import OsqpBackend
+
+    endless = {"max_iter": 2_000_000_000, "check_termination": 0, "polishing": False}
+    backend = OsqpBackend(endless)
+    qp = QPProblem()
+    qp.reset(np.eye(7))
+    qp.P[:] = np.eye(7)
+    qp.q[:] = 1.0
+    timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            backend.solve(qp, None)
+    finally:
+        timer.cancel()

@@ -391,6 +391,25 @@ def _recorded(out: Path) -> int:
 
 
 @pytest.mark.slow
+def test_sigterm_stops_a_learner_as_ctrl_c_does(tmp_path: Path) -> None:
+    """SIGTERM (the console's stop) in mid-run, one worker (the episodes and their OSQP solves in
+    the learner's own process): exit 130 with the resume hint and the rows kept, each of 3
+    times; then --resume continues."""
+    for k in range(3):
+        out = tmp_path / f"run{k}"
+        learner = _learner(out, "--evaluations", "100000", "--workers", "1")
+        _wait_for(lambda: _recorded(out) >= 2, "the learner recorded nothing")  # noqa: B023
+        learner.send_signal(signal.SIGTERM)
+        _, err = learner.communicate(timeout=60)
+        assert learner.returncode == 130, err.decode(errors="replace")
+        assert b"interrupted: continue with --resume" in err
+    done = _recorded(out)
+    resumed = skilang("learn", "--resume", str(out), "--quiet", "--evaluations", str(done + 2))
+    assert resumed.returncode == 0, resumed.stderr
+    assert [int(r["id"]) for r in rows(out)] == list(range(done + 2))
+
+
+@pytest.mark.slow
 def test_a_second_learner_on_a_running_directory_is_refused(tmp_path: Path) -> None:
     out = tmp_path / "run"
     first = _learner(out, "--evaluations", "100000", "--workers", "1")
