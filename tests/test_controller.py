@@ -8,6 +8,9 @@ AGREE_RTOL * max(1, max |x_cvxpy|), AGREE_RTOL = 1e-4 (rad/s^2, relative to the 
 from __future__ import annotations
 
 import collections
+import os
+import signal
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -26,6 +29,8 @@ from skilang.runtime.control import (
     pose_error,
 )
 from skilang.runtime.control.context import ControlContext
+from skilang.runtime.control.problem import QPProblem
+from skilang.runtime.control.qp import OsqpBackend
 from skilang.runtime.robot import (
     HOME,
     IIWA14_XML,
@@ -678,13 +683,6 @@ def test_a_ctrl_c_inside_an_osqp_solve_reaches_python() -> None:
     """OSQP's solve takes SIGINT with a handler of its own and reports it as the status
     "interrupted": the backend hands it back, so Ctrl-C stops an episode mid-solve. (A solve
     that never terminates, so the signal is sure to land inside it.)"""
-    import os
-    import signal
-    import threading
-
-    from skilang.runtime.control.problem import QPProblem
-    from skilang.runtime.control.qp import OsqpBackend
-
     endless = {"max_iter": 2_000_000_000, "check_termination": 0, "polishing": False}
     backend = OsqpBackend(endless)
     qp = QPProblem()
