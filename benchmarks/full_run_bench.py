@@ -30,9 +30,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from episode_bench import replay
+from episode_bench import StepHook, capture, replay
 from skilang.runtime.control_adapter import make_controller
-from skilang.runtime.episode import Rates, run_episode
+from skilang.runtime.episode import EpisodeResult, Rates, run_episode
 from skilang.runtime.learning.loop import learn
 from skilang.runtime.world import sample_world
 
@@ -84,12 +84,21 @@ def main() -> int:
     ours_s, raw_s, sim_s, mismatches = [], [], [], 0
     for ev, index, status in sample:
         world = sample_world(task, args.seed, index, "known")
-        run = run_episode(
-            task, compiled.tree, world, make_controller, ev.params, args.episode, rates
-        )
+
+        def episode(
+            seconds: float, on_step: StepHook | None = None, world=world, params=ev.params
+        ) -> EpisodeResult:
+            return run_episode(
+                task, compiled.tree, world, make_controller, params, seconds, rates,
+                on_step=on_step,
+            )  # fmt: skip
+
+        run = episode(args.episode)  # timed without the capturing hook
         mismatches += run.status != status
         ours_s.append(run.wall_s)
-        raw_s.append(replay(task, world, run.trace.tau, rates.physics_per_control))
+        # the full control vector (arm torques and gripper commands) as the replay needs it
+        _, controls = capture(episode, args.episode)
+        raw_s.append(replay(task, world, controls, rates.physics_per_control)[0])
         sim_s.append(len(run.trace.t) * rates.control_dt)
     ours, raw, sim = (np.array(x) for x in (ours_s, raw_s, sim_s))
     per_sim = raw.sum() / sim.sum()

@@ -46,7 +46,8 @@ def main() -> int:
     compiled = compile_file(args.task)
     assert compiled.scenario is not None
     space = SearchSpace(compiled.scenario.parameters)
-    rows = RunDirectory(out, space, [o.name for o in compiled.scenario.objectives]).read()
+    names = [o.name for o in compiled.scenario.objectives]
+    rows = RunDirectory(out, space, names, compiled.scenario.require_success).read()
     print(
         f"{args.task}: {len(rows)} evaluations x {args.worlds} worlds, "
         f"optimizer {result.summary['settings']['optimizer']}, {args.workers} worker(s)"

@@ -1,17 +1,19 @@
 """Per-step cost of `CartesianImpedanceController.compute` in a MuJoCo closed loop.
 
-Run: `.venv/bin/python -m runtime.control.bench` (one core; numbers are medians over the control
-steps of each scenario, in microseconds; `compute` excludes `RobotModel.state` and `mj_step`,
-which are reported separately).
+Run: `.venv/bin/python -m skilang.runtime.control.bench [--scale F]` (one core; numbers are
+medians over the control steps of each scenario, in microseconds; `compute` excludes
+`RobotModel.state` and `mj_step`, which are reported separately).
 
 Scenarios: a 0.3 m linear move at 0.1 m/s (free motion: the fast path every step), the same
 move with the fast path disabled (OSQP every step, no row active), a 0.45 m target jump at
 2000 N/m (velocity and torque-rate rows active: the OSQP path), and the move with the cvxpy
-backend (reference; a subset of steps).
+backend (reference; a subset of steps). `--scale F` multiplies every scenario's length (CI runs
+0.1: the smallest size that still crosses every path).
 """
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import os
 import time
@@ -87,28 +89,33 @@ def _move(stiffness: float = 500.0) -> tuple[ImpedanceTarget, Update]:
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scale", type=float, default=1.0, help="scenario lengths x this (> 0)")
+    scale = ap.parse_args().scale
+    if not 0 < scale <= 100:
+        ap.error("--scale: must be in (0, 100]")
     rows: list[tuple[str, str, list[float]]] = []
     target, update = _move()
-    t = run(CartesianImpedanceController(), target, 4.5, update)
+    t = run(CartesianImpedanceController(), target, 4.5 * scale, update)
     rows += [("move", k, v) for k, v in t.items()]
     target, update = _move()
     with _quiet_stdout():
         ctrl = CartesianImpedanceController(ControllerConfig(fast_path=False))
-        t = run(ctrl, target, 4.5, update)
+        t = run(ctrl, target, 4.5 * scale, update)
     rows += [("move, fast path off", k, v) for k, v in t.items() if k not in ("state", "mj_step")]
     robot = RobotModel()
     start = robot.state(HOME, np.zeros(7))
     jump = ImpedanceTarget.hold(start, translational_stiffness=2000.0, rotational_stiffness=150.0)
     jump.position[:] = start.position + np.array([-0.1, 0.35, 0.25])
     with _quiet_stdout():
-        t = run(CartesianImpedanceController(), jump, 2.0)
+        t = run(CartesianImpedanceController(), jump, 2.0 * scale)
     rows += [("jump", k, v) for k, v in t.items() if k not in ("state", "mj_step")]
     target, update = _move()
     with _quiet_stdout():
         t = run(
             CartesianImpedanceController(ControllerConfig(fast_path=False, backend="cvxpy")),
             target,
-            0.6,
+            0.6 * scale,
             update,
         )
     rows += [("move, cvxpy backend", k, v) for k, v in t.items() if k not in ("state", "mj_step")]

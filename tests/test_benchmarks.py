@@ -1,0 +1,191 @@
+"""Every benchmark runs, at its smallest size, as a user runs it (a fresh process from the
+project root): a benchmark whose interface rotted fails here, not months later in a user's
+hands (issue 27: `full_run_bench.py --quick` ended in an AttributeError after
+`episode_bench.replay` changed). The figures are not checked: a benchmark measures, it does
+not gate; each must only run to its end and print its ratio line."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from helpers import ROOT
+
+pytestmark = pytest.mark.slow
+
+PY = sys.executable
+
+
+def _bench(args: list[str], *, timeout: float = 600) -> str:
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "benchmarks")}
+    proc = subprocess.run(
+        [PY, *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout
+    )
+    assert proc.returncode == 0, f"{args[0]} failed ({proc.returncode}):\n{proc.stderr[-4000:]}"
+    assert "Traceback" not in proc.stderr, proc.stderr[-4000:]
+    return proc.stdout
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real two-evaluation learning run, for the benchmarks that read one."""
+    out = tmp_path_factory.mktemp("bench") / "run"
+    proc = subprocess.run(
+        [
+            PY,
+            "-m",
+            "skilang",
+            "learn",
+            "tasks/peg_in_hole.sk",
+            "--evaluations",
+            "2",
+            "--worlds",
+            "1",
+            "--episode",
+            "2",
+            "--workers",
+            "1",
+            "--quiet",
+            "--out",
+            str(out),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    return out
+
+
+def test_blocksworld_gen() -> None:
+    out = _bench(["benchmarks/blocksworld_gen.py", "4", "--seed", "1"])
+    assert "goal" in out and "b4" in out
+
+
+def test_check_bench() -> None:
+    out = _bench(
+        [
+            "benchmarks/check_bench.py",
+            "--sizes",
+            "200",
+            "--chain",
+            "50",
+            "--runs",
+            "1",
+            "--compile",
+            "200",
+        ]
+    )
+    assert "200" in out
+
+
+def test_compile_bench() -> None:
+    out = _bench(["benchmarks/compile_bench.py", "--runs", "1"])
+    assert "peg_in_hole" in out or "compile" in out
+
+
+def test_planner_bench(tmp_path: Path) -> None:
+    out = _bench(
+        [
+            "benchmarks/planner_bench.py",
+            "--sizes",
+            "4",
+            "--seeds",
+            "0",
+            "--small-seeds",
+            "",
+            "--lama-limit",
+            "2",
+            "--opt-limit",
+            "5",
+            "--json",
+            str(tmp_path / "rows.json"),
+        ]
+    )
+    assert (tmp_path / "rows.json").is_file(), out
+
+
+def test_lsp_bench(tmp_path: Path) -> None:
+    out = _bench(
+        [
+            "benchmarks/lsp_bench.py",
+            "--keys",
+            "3",
+            "--warmup",
+            "1",
+            "--json",
+            str(tmp_path / "lsp.json"),
+        ]
+    )
+    assert (tmp_path / "lsp.json").is_file(), out
+
+
+def test_episode_bench() -> None:
+    out = _bench(["benchmarks/episode_bench.py", "--seconds", "1", "--repeat", "1"])
+    assert "ratio ours / mj_step" in out
+
+
+def test_full_run_bench(tmp_path: Path) -> None:
+    out = _bench(
+        [
+            "benchmarks/full_run_bench.py",
+            "--evaluations",
+            "2",
+            "--worlds",
+            "1",
+            "--episode",
+            "1",
+            "--replay",
+            "1",
+            "--workers",
+            "1",
+            "--out",
+            str(tmp_path / "run"),
+        ]
+    )
+    assert "ratio wall / bound" in out
+
+
+def test_learning_bench(tmp_path: Path) -> None:
+    out = _bench(
+        [
+            "benchmarks/learning_bench.py",
+            "--evaluations",
+            "3",
+            "--worlds",
+            "1",
+            "--out",
+            str(tmp_path / "run"),
+        ]
+    )
+    assert "optimizer" in out.lower()
+
+
+def test_optimizer_bench(tmp_path: Path) -> None:
+    args = ["benchmarks/optimizer_bench.py", "--tasks", "peg_in_hole", "--optimizers", "random"]
+    args += ["--seeds", "0", "--evaluations", "3", "--worlds", "1", "--workers", "1"]
+    args += ["--initial", "2", "--out", str(tmp_path)]
+    _bench(args)
+    out = _bench([*args, "--report"])
+    assert "peg_in_hole" in out
+
+
+def test_controller_bench() -> None:
+    out = _bench(["-m", "skilang.runtime.control.bench", "--scale", "0.1"])
+    assert "us" in out or "µs" in out
+
+
+@pytest.mark.skipif(
+    shutil.which("chromium") is None or shutil.which("chromedriver") is None,
+    reason="needs Debian's chromium and chromium-driver (apt-get install chromium chromium-driver)",
+)
+def test_console_bench(quick_run: Path) -> None:
+    out = _bench(
+        ["benchmarks/console_bench.py", "--run", str(quick_run), "--repeat", "1", "--scale", "50"]
+    )
+    assert "ratio" in out.lower()
