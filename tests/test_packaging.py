@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import ast
 import importlib.metadata
+import importlib.util
+import os
 import subprocess
 import sys
 import tomllib
@@ -140,3 +142,27 @@ raise SystemExit(1 if changed else 0)
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300
     )
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_the_typecheck_tree_holds_every_module_of_the_package(tmp_path: Path) -> None:
+    """mypy checks the layout .ci/layout.py builds from pyproject's tables: every Python file of
+    every package folder (console/ too) appears in it under its installed name."""
+    spec = importlib.util.spec_from_file_location("skilang_ci_layout", ROOT / ".ci" / "layout.py")
+    assert spec is not None and spec.loader is not None
+    layout = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(layout)
+    layout.tree(tmp_path)
+    seen = {}
+    for folder, _, names in os.walk(tmp_path, followlinks=True):  # as mypy follows the links
+        for name in names:
+            if name.endswith(".py"):
+                path = Path(folder, name)
+                parts = path.relative_to(tmp_path).with_suffix("").parts
+                seen[".".join(parts).removesuffix(".__init__")] = path
+    expected = layout.files()
+    assert set(seen) == set(expected)
+    for name, source in expected.items():
+        assert seen[name].resolve() == source.resolve(), name
+    for folder in FOLDERS.values():
+        for path in (ROOT / folder).rglob("*.py"):
+            assert path.resolve() in {p.resolve() for p in expected.values()}, path
