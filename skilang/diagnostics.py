@@ -92,9 +92,6 @@ class DiagnosticBag:
     def has_errors(self) -> bool:
         return any(d.severity == "error" for d in self.items)
 
-    def errors(self) -> list[Diagnostic]:
-        return [d for d in self.items if d.severity == "error"]
-
     def sorted(self) -> list[Diagnostic]:
         return sorted(self.items, key=Diagnostic.sort_key)
 

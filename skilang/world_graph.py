@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 import networkx as nx
 
 if TYPE_CHECKING:
-    from skilang.model import Atom, TaskModel
+    from skilang.model import TaskModel
 
 
 class WorldGraph:
@@ -71,9 +71,6 @@ class WorldGraph:
 
     def facts(self) -> list[tuple[str, ...]]:
         return sorted(self._facts)
-
-    def holds_atom(self, atom: Atom) -> bool:
-        return self.holds(atom.predicate, *atom.args)
 
     # ---- objects ----------------------------------------------------------------------
     def type_of(self, obj: str) -> str:

@@ -90,8 +90,3 @@ class QPProblem:
         if not kernels.unconstrained_solution(self.P, self.q, x, self.work):
             raise np.linalg.LinAlgError("QP Hessian not positive definite")
         return x
-
-    def dense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(P, q, A, l, u) as dense copies, A = [M; I] (for checks and the reference solver)."""
-        a = np.vstack([self.mass, np.eye(NQ)])
-        return self.P.copy(), self.q.copy(), a, self.lower.copy(), self.upper.copy()
