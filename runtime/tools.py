@@ -27,11 +27,14 @@ from skilang.runtime.objects import peg as peg_object
 from skilang.runtime.world import WorldInstance
 
 from skilang.model import TaskModel
+from skilang.plugins import TOOL_PLUGINS
 
 #: Where the flange sits on the mount body: 45 mm along link 7's z axis (m).
 FLANGE_Z = 0.045
 PUSHER_SIZE = (0.040, 0.010, 0.040)  # half sizes (m), flange frame: 80 x 20 x 80 mm
-DEFAULT_TOOL = "peg"
+assert TOOL_PLUGINS.default is not None
+#: The tool of an arm that names none (declared with its family, skilang/plugins.py).
+DEFAULT_TOOL = TOOL_PLUGINS.default
 #: The tool's collision geom on the mount body, or its base, is named so.
 TOOL_GEOM = "tool"
 

@@ -1,6 +1,11 @@
 """Argument schemas the checker validates against: reward terms, optimisers, learn settings;
 and the plug-in families whose names a task may use (tools, robot models).
 
+Reward terms and optimisers are plug-in families (skilang/plugins.py): `REWARD_TERMS` and
+`OPTIMIZERS` are the built-in schemas declared here followed by the installed plug-ins', whose
+names come from package metadata and whose schema (`spec`) is read from the plug-in only when
+that name is looked up.
+
 The compiler only knows names, argument kinds, dimensions and bounds; the runtime implements
 them. A bare number given for a dimensional argument is read in SI units. Every numeric
 argument has bounds that keep what the runtime computes from it finite: a kernel width of 0 (or
@@ -12,11 +17,19 @@ over an episode of at most `episode`'s maximum stays far from overflowing.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
-from functools import cache
-from importlib.metadata import entry_points
+from typing import Any, TypeVar
 
 from skilang.model import Bounds, LearnSpec
+from skilang.plugins import (
+    OPTIMIZER_PLUGINS,
+    REWARD_PLUGINS,
+    ROBOT_PLUGINS,
+    TOOL_PLUGINS,
+    PluginFamily,
+)
+from skilang.plugins import names as _names
 from skilang.units import NAMED_DIMS, si_unit
 
 
@@ -61,9 +74,69 @@ class ArgSpec:
 
 @dataclass(frozen=True)
 class TermSpec:
+    """A reward term's or an optimiser's schema: its name, what it is, its arguments."""
+
     name: str
     doc: str
     args: dict[str, ArgSpec] = field(default_factory=dict)
+
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def specified(spec: TermSpec) -> Callable[[_F], _F]:
+    """Gives a function its schema as its `spec` attribute: what a reward-term plug-in carries
+    (`@specified(TermSpec("my_term", "what it rewards", {...}))`)."""
+
+    def attach(fn: _F) -> _F:
+        fn.spec = spec  # type: ignore[attr-defined]  # the attribute is the interface
+        return fn
+
+    return attach
+
+
+class SpecTable(Mapping[str, TermSpec]):
+    """The schemas of a plug-in family whose arguments the checker validates: the built-in
+    ones declared in this module (in their order), then the other installed or registered
+    plug-ins (sorted), then the aliases. Names and `in` read package metadata only; looking a
+    plug-in's schema up imports it (its `spec`; skilang/plugins.py checks it is a TermSpec of
+    that name). A plug-in that cannot be loaded raises skilang.plugins.PluginError."""
+
+    def __init__(
+        self,
+        family: PluginFamily[Any],
+        builtin: dict[str, TermSpec],
+        aliases: dict[str, TermSpec] | None = None,
+    ) -> None:
+        self.family = family
+        self.builtin = builtin
+        self.aliases = aliases or {}
+
+    def _plugins(self) -> list[str]:
+        return [n for n in self.family.names() if n not in self.builtin and n not in self.aliases]
+
+    def __iter__(self) -> Iterator[str]:
+        yield from self.builtin
+        yield from self._plugins()
+        yield from self.aliases
+
+    def __len__(self) -> int:
+        return len(self.builtin) + len(self._plugins()) + len(self.aliases)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.builtin or name in self.aliases or name in self.family
+
+    def __getitem__(self, name: str) -> TermSpec:
+        spec = self.builtin.get(name) or self.aliases.get(name)
+        if spec is not None:
+            return spec
+        if name not in self.family:
+            raise KeyError(name)
+        plugin_spec: TermSpec = self.family.load(name).spec
+        return plugin_spec
+
+    def __repr__(self) -> str:
+        return f"SpecTable({self.family.group!r}: {', '.join(self)})"
 
 
 #: The smallest kernel width (SI): 0.5 / width^2 stays finite, and so does the kernel.
@@ -75,7 +148,8 @@ MAX_MAGNITUDE = 1e6
 WEIGHT = ArgSpec("scalar", 1.0, minimum=-MAX_MAGNITUDE, maximum=MAX_MAGNITUDE, doc="weight")
 
 
-REWARD_TERMS: dict[str, TermSpec] = {
+#: The built-in reward terms (runtime/learning/rewards.py implements them).
+BUILTIN_REWARD_TERMS: dict[str, TermSpec] = {
     t.name: t
     for t in (
         TermSpec(
@@ -143,13 +217,17 @@ REWARD_TERMS: dict[str, TermSpec] = {
     )
 }
 
-#: What `optimizer default` (and a learn block without an optimizer) means: the back end that
-#: benchmarks/optimizer_bench.py chose (docs/learning.md).
-DEFAULT_OPTIMIZER = "gp"
+#: Every reward term, the plug-ins' after the built-in ones.
+REWARD_TERMS: Mapping[str, TermSpec] = SpecTable(REWARD_PLUGINS, BUILTIN_REWARD_TERMS)
 
-#: The optimiser back ends and their options: the one source of their names (the runtime's
-#: back ends are exactly these, `default` an alias of DEFAULT_OPTIMIZER).
-OPTIMIZERS: dict[str, TermSpec] = {
+assert OPTIMIZER_PLUGINS.default is not None
+#: What `optimizer default` (and a learn block without an optimizer) means: the family's default
+#: (skilang/plugins.py), the back end that benchmarks/optimizer_bench.py chose (docs/learning.md).
+DEFAULT_OPTIMIZER = OPTIMIZER_PLUGINS.default
+
+#: The built-in optimiser back ends and their options (the runtime's back ends, registered in
+#: the entry-point group `skilang.optimizers`, take their options from here).
+BUILTIN_OPTIMIZERS: dict[str, TermSpec] = {
     t.name: t
     for t in (
         TermSpec(
@@ -188,13 +266,22 @@ OPTIMIZERS: dict[str, TermSpec] = {
             "uniform sampling of the learnable ranges (baseline)",
             {},
         ),
-        TermSpec(
-            "default",
-            "the project's default optimiser, chosen by measurement",
-            {"initial_samples": ArgSpec("int", 10, minimum=1)},
-        ),
     )
 }
+
+#: `default`: an alias of DEFAULT_OPTIMIZER; its options (the initial design's size) are those
+#: every back end has.
+DEFAULT_OPTIMIZER_SPEC = TermSpec(
+    "default",
+    "the project's default optimiser, chosen by measurement",
+    {"initial_samples": ArgSpec("int", 10, minimum=1)},
+)
+
+#: Every optimiser name a task or a command line may give, with its options: the built-in back
+#: ends, the installed plug-ins, and `default`.
+OPTIMIZERS: Mapping[str, TermSpec] = SpecTable(
+    OPTIMIZER_PLUGINS, BUILTIN_OPTIMIZERS, {"default": DEFAULT_OPTIMIZER_SPEC}
+)
 
 #: The longest episode (s): one simulated hour.
 MAX_EPISODE_S = 3600.0
@@ -232,27 +319,13 @@ LEARN_SETTINGS: dict[str, ArgSpec] = {
 
 # ---- plug-in families --------------------------------------------------------------------
 
-
-@dataclass(frozen=True)
-class PluginFamily:
-    """A property kind whose values name installed plug-ins: the runtime owns the family, the
-    compiler knows only the names, read from the entry points of `group` (never loaded)."""
-
-    kind: str
-    group: str
-    what: str
+#: The property kinds whose values name installed plug-ins (`Arm { tool "NAME" }`): the runtime
+#: owns the family, the compiler knows only the names (`what` and `group` of the family word
+#: its diagnostics).
+PLUGIN_FAMILIES: dict[str, PluginFamily[Any]] = {"tool": TOOL_PLUGINS, "robot": ROBOT_PLUGINS}
 
 
-PLUGIN_FAMILIES: dict[str, PluginFamily] = {
-    f.kind: f
-    for f in (
-        PluginFamily("tool", "skilang.tools", "tool"),
-        PluginFamily("robot", "skilang.robots", "robot model"),
-    )
-}
-
-
-@cache
 def plugin_names(group: str) -> tuple[str, ...]:
-    """The names registered in an entry-point group, sorted (metadata only: imports nothing)."""
-    return tuple(sorted({ep.name for ep in entry_points(group=group)}))
+    """The names registered in an entry-point group, sorted (metadata and registrations in
+    code: imports nothing)."""
+    return _names(group)

@@ -9,6 +9,11 @@ so ending an episode early never changes an objective.
 Units: positions in m (world frame, the simulated, randomised world), wrenches in N. Targets are
 world objects: by default the goal's location (`inserted(peg, box)` -> box,
 `object_at(crate, goal)` -> goal).
+
+Reward terms are plug-ins (the entry-point group `skilang.rewards`, skilang/plugins.py): each
+entry point names a `TermFunction` that carries its arguments' schema as `spec` (a
+skilang.schema.TermSpec; the six here take theirs from skilang.schema.BUILTIN_REWARD_TERMS).
+Another installed package adds a term the same way (docs/plugins.md).
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ from skilang.runtime.episode import EpisodeResult
 from skilang.runtime.world import WorldError, WorldInstance
 
 from skilang.model import RewardTerm, TaskModel
+from skilang.plugins import REWARD_PLUGINS, PluginError, PluginFamily, UnknownPlugin
+from skilang.schema import BUILTIN_REWARD_TERMS, specified
 
 
 class RewardError(Exception):
@@ -49,22 +56,25 @@ class TermValues:
 
 
 TermFunction = Callable[[EpisodeView, dict[str, float | str]], TermValues]
-TERMS: dict[str, TermFunction] = {}
+
+#: The reward terms, by name.
+TERMS: PluginFamily[TermFunction] = REWARD_PLUGINS
 
 
 def term(name: str) -> Callable[[TermFunction], TermFunction]:
-    def register(fn: TermFunction) -> TermFunction:
-        TERMS[name] = fn
-        return fn
-
-    return register
+    """Gives a built-in term its schema (`spec`, from skilang.schema); the entry points in
+    pyproject.toml register it."""
+    return specified(BUILTIN_REWARD_TERMS[name])
 
 
 def compute(view: EpisodeView, spec: RewardTerm) -> TermValues:
     """The term `spec.name` with its declared arguments (defaults filled by the compiler)."""
-    fn = TERMS.get(spec.name)
-    if fn is None:
-        raise RewardError(f"unknown reward term '{spec.name}'")
+    try:
+        fn = TERMS.load(spec.name)
+    except UnknownPlugin:
+        raise RewardError(f"unknown reward term '{spec.name}'") from None
+    except PluginError as exc:
+        raise RewardError(str(exc)) from exc
     return fn(view, spec.args)
 
 

@@ -1,62 +1,45 @@
 """Scene objects as an extension point: one builder per object type with geometry.
 
-Builders are registered by type name in the entry-point group `skilang.objects` (skilang's own
-in pyproject.toml: `HoleBox`, `PushObject`, `Peg`, `Tray`); an object's builder is the one of
-its type or, failing that, of its nearest ancestor (`Peg: Object`, `MyPeg: Peg` uses `Peg`'s).
-An object whose type has no builder anywhere up its hierarchy is not simulated (a location, a
-room, a robot). Anchors and regions are computed from world values alone, so the reward terms
-and the robot's belief read them without a scene. See runtime/objects/base.py.
+Builders are registered by type name in the entry-point group `skilang.objects`, a plug-in
+family (skilang/plugins.py; skilang's own in pyproject.toml: `HoleBox`, `PushObject`, `Peg`,
+`Tray`, `Table`); an object's builder is the one of its type or, failing that, of its nearest
+ancestor (`Peg: Object`, `MyPeg: Peg` uses `Peg`'s). An object whose type has no builder
+anywhere up its hierarchy is not simulated (a location, a room, a robot). Anchors and regions
+are computed from world values alone, so the reward terms and the robot's belief read them
+without a scene. See runtime/objects/base.py.
 """
 
 from __future__ import annotations
-
-from functools import cache
-from importlib.metadata import entry_points
 
 import numpy as np
 from skilang.runtime.objects.base import ORIGIN, ObjectBuilder, ObjectGeometry
 from skilang.runtime.world import WorldError, WorldInstance
 
 from skilang.model import TaskModel
+from skilang.plugins import OBJECT_PLUGINS, PluginError, PluginFamily
 
-GROUP = "skilang.objects"
-
-
-@cache
-def _registered() -> dict[str, tuple[str, ...]]:
-    """Type name -> the entry-point values registered for it (metadata only)."""
-    found: dict[str, list[str]] = {}
-    for ep in entry_points(group=GROUP):
-        found.setdefault(ep.name, []).append(ep.value)
-    return {name: tuple(dict.fromkeys(values)) for name, values in found.items()}
+#: The object builders, by type name (the plug-in family of skilang/plugins.py).
+BUILDERS: PluginFamily[ObjectBuilder] = OBJECT_PLUGINS
+GROUP = BUILDERS.group
 
 
 def names() -> list[str]:
-    """The object types with a registered builder."""
-    return sorted(_registered())
+    """The object types with a registered builder (metadata only: imports none)."""
+    return list(BUILDERS.names())
 
 
-@cache
 def _load(type_name: str) -> ObjectBuilder:
-    values = _registered()[type_name]
-    if len(values) > 1:
-        raise WorldError(
-            f"type '{type_name}' has several object builders in the group '{GROUP}': "
-            + ", ".join(values)
-        )
-    (ep,) = [e for e in entry_points(group=GROUP) if e.name == type_name][:1]
-    builder = ep.load()
-    if not (hasattr(builder, "geometry") and hasattr(builder, "build")):
-        raise WorldError(f"the entry point '{type_name}' in the group '{GROUP}' is not a builder")
-    return builder
+    try:
+        return BUILDERS.load(type_name)
+    except PluginError as exc:
+        raise WorldError(str(exc)) from exc
 
 
 def builder(task: TaskModel, type_name: str) -> ObjectBuilder | None:
     """The builder of objects of `type_name`: its own or its nearest ancestor's (None: the type
     has no geometry)."""
-    registered = _registered()
     for ancestor in task.ancestors(type_name):
-        if ancestor in registered:
+        if ancestor in BUILDERS:
             return _load(ancestor)
     return None
 

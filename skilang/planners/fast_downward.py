@@ -44,7 +44,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
+from typing import IO, ClassVar
 
 from skilang.model import TaskModel
 from skilang.pddl import PddlTask, emit_pddl, parse_plan_text, plan_from_actions
@@ -214,8 +214,12 @@ def _cost(plan_text: str) -> int:
 class FastDownward:
     """The Fast Downward adapter. `search`: see `SearchMode` and the module's docstring;
     `optimal_memory_mb` and `improve_memory_mb`: the memory budgets (MiB) of `iterated`'s A*
-    phase (0 leaves it out) and of its weighted phases."""
+    phase (0 leaves it out) and of its weighted phases. The entry point `fast-downward` of the
+    group `skilang.planners`."""
 
+    description: ClassVar[str] = (
+        "Fast Downward (up-fast-downward), run as its translator and search binary"
+    )
     search: SearchMode = "iterated"
     optimal_memory_mb: int = OPTIMAL_MEMORY_MB
     improve_memory_mb: int = IMPROVE_MEMORY_MB

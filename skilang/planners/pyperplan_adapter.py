@@ -33,7 +33,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 from skilang.model import TaskModel
 from skilang.pddl import PddlTask, emit_pddl, plan_from_actions
@@ -229,8 +229,12 @@ def _bounded(
 @dataclass(frozen=True)
 class Pyperplan:
     """The pyperplan adapter. `search`: see `SearchMode` and the module's docstring;
-    `improve_evaluations`: the A* phase's budget in `iterated` mode."""
+    `improve_evaluations`: the A* phase's budget in `iterated` mode. The entry point
+    `pyperplan` of the group `skilang.planners`."""
 
+    description: ClassVar[str] = (
+        "pyperplan, in-process (STRIPS: negations and comparisons compiled away)"
+    )
     search: SearchMode = "iterated"
     improve_evaluations: int = IMPROVE_EVALUATIONS
     name: str = NAME

@@ -22,16 +22,25 @@ seed, see each back end).
 
 A back end that cannot run raises `OptimizerError` with its reason: nothing falls back to
 another way of suggesting.
+
+Back ends are plug-ins (the entry-point group `skilang.optimizers`, skilang/plugins.py): the
+entry point names an `OptimizerBackend`, its options' schema (`spec`) and how to make the
+`Optimizer` (`create`); `Backend` is one made of the two.
 """
 
 from __future__ import annotations
 
 import abc
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 from skilang.runtime.learning.space import Params, SearchSpace, Value
+
+from skilang.schema import TermSpec
 
 
 class OptimizerError(RuntimeError):
@@ -146,3 +155,52 @@ class Optimizer(abc.ABC):
     ) -> None:
         """Back ends that learn from results override this (`design`: the design index the
         result is, or None)."""
+
+
+class OptimizerBackend(Protocol):
+    """What an entry point of the group `skilang.optimizers` names.
+
+    `spec`: the back end's name (the entry point's), what it is and its options (kinds,
+    defaults, bounds: what the checker holds a learn block to, and `check_options` the command
+    line and run.json). `create` makes the optimiser of one run: `options` are the checked
+    options with their defaults filled in (`initial_samples` included), `budget` the run's
+    evaluations, `workers` its parallel evaluations, `workdir` a folder it may keep files in.
+    The module the entry point names is imported by the checker to read `spec` (when a task
+    names the back end), so it should import the runtime only inside `create`."""
+
+    spec: TermSpec
+
+    def create(
+        self,
+        space: SearchSpace,
+        n_objectives: int,
+        seed: int,
+        options: dict[str, Any],
+        *,
+        budget: int,
+        workers: int,
+        workdir: Path | None,
+    ) -> Optimizer: ...
+
+
+@dataclass(frozen=True)
+class Backend:
+    """An `OptimizerBackend` of a schema and a function with `create`'s signature."""
+
+    spec: TermSpec
+    make: Callable[..., Optimizer]
+
+    def create(
+        self,
+        space: SearchSpace,
+        n_objectives: int,
+        seed: int,
+        options: dict[str, Any],
+        *,
+        budget: int,
+        workers: int,
+        workdir: Path | None,
+    ) -> Optimizer:
+        return self.make(
+            space, n_objectives, seed, options, budget=budget, workers=workers, workdir=workdir
+        )

@@ -42,11 +42,13 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.stats import norm, qmc
 from skilang.runtime.learning.optimizers.base import (
+    Backend,
     Losses,
     Optimizer,
     Suggestion,
@@ -56,6 +58,8 @@ from skilang.runtime.learning.optimizers.base import (
 from skilang.runtime.learning.pareto import hypervolume_improvements_2d, pareto_indices
 from skilang.runtime.learning.space import Params, SearchSpace
 from skilang.runtime.threads import one_blas_thread
+
+from skilang.schema import BUILTIN_OPTIMIZERS
 
 if TYPE_CHECKING:
     from sklearn.gaussian_process import GaussianProcessRegressor
@@ -322,3 +326,27 @@ class GaussianProcessOptimizer(Optimizer):
         sigma = np.maximum(sigma, 1e-9)
         z = (best - mu) / sigma
         return (best - mu) * norm.cdf(z) + sigma * norm.pdf(z)
+
+
+def _create(
+    space: SearchSpace,
+    n_objectives: int,
+    seed: int,
+    options: dict[str, Any],
+    *,
+    budget: int,
+    workers: int,
+    workdir: Path | None,
+) -> GaussianProcessOptimizer:
+    return GaussianProcessOptimizer(
+        space,
+        n_objectives,
+        seed,
+        int(options["initial_samples"]),
+        candidates=int(options["candidates"]),
+        acquisition=str(options["acquisition"]),
+    )
+
+
+#: The entry point `gp` of the group `skilang.optimizers` (its options: skilang.schema).
+BACKEND = Backend(BUILTIN_OPTIMIZERS["gp"], _create)

@@ -22,6 +22,7 @@ results, suggests what the uninterrupted one would have from the same results.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import optuna
@@ -32,6 +33,7 @@ from optuna.distributions import (
     IntDistribution,
 )
 from skilang.runtime.learning.optimizers.base import (
+    Backend,
     Losses,
     Optimizer,
     OptimizerError,
@@ -40,6 +42,8 @@ from skilang.runtime.learning.optimizers.base import (
     derived_seed,
 )
 from skilang.runtime.learning.space import Params, SearchSpace
+
+from skilang.schema import BUILTIN_OPTIMIZERS
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
@@ -145,3 +149,22 @@ class OptunaOptimizer(Optimizer):
                 constraints={CONSTRAINT: violation} if ok and violation is not None else None,
             )
         )
+
+
+def _create(
+    space: SearchSpace,
+    n_objectives: int,
+    seed: int,
+    options: dict[str, Any],
+    *,
+    budget: int,
+    workers: int,
+    workdir: Path | None,
+) -> OptunaOptimizer:
+    return OptunaOptimizer(
+        space, n_objectives, seed, int(options["initial_samples"]), sampler=str(options["sampler"])
+    )
+
+
+#: The entry point `optuna` of the group `skilang.optimizers` (its options: skilang.schema).
+BACKEND = Backend(BUILTIN_OPTIMIZERS["optuna"], _create)

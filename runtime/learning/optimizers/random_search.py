@@ -6,9 +6,20 @@ is measured against."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Any
+
 import numpy as np
-from skilang.runtime.learning.optimizers.base import Losses, Optimizer, Suggestion, Violation
+from skilang.runtime.learning.optimizers.base import (
+    Backend,
+    Losses,
+    Optimizer,
+    Suggestion,
+    Violation,
+)
 from skilang.runtime.learning.space import Params, SearchSpace, Value
+
+from skilang.schema import BUILTIN_OPTIMIZERS
 
 #: How far past the observed results a resumed run looks for the index of an observed draw:
 #: results that were in flight when the run stopped leave gaps at most this wide.
@@ -59,3 +70,20 @@ class RandomOptimizer(Optimizer):
             out.append(self._register(self._draw(self._next)))
             self._next += 1
         return out
+
+
+def _create(
+    space: SearchSpace,
+    n_objectives: int,
+    seed: int,
+    options: dict[str, Any],
+    *,
+    budget: int,
+    workers: int,
+    workdir: Path | None,
+) -> RandomOptimizer:
+    return RandomOptimizer(space, n_objectives, seed, int(options["initial_samples"]))
+
+
+#: The entry point `random` of the group `skilang.optimizers` (its options: skilang.schema).
+BACKEND = Backend(BUILTIN_OPTIMIZERS["random"], _create)
