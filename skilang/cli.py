@@ -152,16 +152,16 @@ def long_running(command: argparse.ArgumentParser) -> None:
 
 
 def _register_plugins(sub: argparse._SubParsersAction) -> None:
-    """Commands of other installed packages (the runtime's `run`, ...), from the entry-point
-    group `skilang.commands`: each value is a function that adds its sub-parser. The compiler
-    itself never imports them."""
-    from importlib.metadata import entry_points
+    """Commands of other installed packages (the runtime's `run`, ...), from the plug-in family
+    `skilang.commands` (skilang/plugins.py): each is a function that adds its sub-parser. The
+    compiler itself never imports them."""
+    from skilang.plugins import COMMAND_PLUGINS, PluginError
 
-    for ep in sorted(entry_points(group="skilang.commands"), key=lambda e: e.name):
+    for name in COMMAND_PLUGINS.names():
         try:
-            ep.load()(sub)
-        except ImportError as exc:  # a broken plugin must not take the compiler down
-            print(f"warning: command '{ep.name}' is unavailable: {exc}", file=sys.stderr)
+            COMMAND_PLUGINS.load(name)(sub)
+        except (PluginError, ImportError) as exc:  # a broken plugin must not take it down
+            print(f"warning: command '{name}' is unavailable: {exc}", file=sys.stderr)
 
 
 def _print_diagnostics(diags: list[Diagnostic], sources: SourceCache, fmt: str) -> None:

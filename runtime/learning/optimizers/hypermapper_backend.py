@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 from skilang.runtime.learning.optimizers import hypermapper_child
 from skilang.runtime.learning.optimizers.base import (
+    Backend,
     Losses,
     Optimizer,
     OptimizerError,
@@ -55,6 +56,8 @@ from skilang.runtime.learning.optimizers.base import (
     Violation,
 )
 from skilang.runtime.learning.space import Params, SearchSpace
+
+from skilang.schema import BUILTIN_OPTIMIZERS
 
 
 def _jittered(index: int, losses: list[float]) -> list[float]:
@@ -365,3 +368,31 @@ class HyperMapperOptimizer(Optimizer):
         self._stop()
         if self._tmp is not None:
             self._tmp.cleanup()
+
+
+def _create(
+    space: SearchSpace,
+    n_objectives: int,
+    seed: int,
+    options: dict[str, Any],
+    *,
+    budget: int,
+    workers: int,
+    workdir: Path | None,
+) -> HyperMapperOptimizer:
+    return HyperMapperOptimizer(
+        space,
+        n_objectives,
+        seed,
+        int(options["initial_samples"]),
+        budget=budget,
+        batch=workers,
+        model=str(options["model"]),
+        local_search_starting_points=int(options["local_search_starting_points"]),
+        local_search_random_points=int(options["local_search_random_points"]),
+        workdir=workdir,
+    )
+
+
+#: The entry point `hypermapper` of the group `skilang.optimizers` (its options: skilang.schema).
+BACKEND = Backend(BUILTIN_OPTIMIZERS["hypermapper"], _create)
