@@ -63,6 +63,15 @@ CODES: dict[str, str] = {
     "E611": "`relative_to` references form a cycle",
     "E612": "an object is placed relative to an object without a position",
     "E613": "start configurations with different numbers of joint values",
+    "E614": "a value outside the plausible bounds of its dimension (a mass in (0, 1000] kg)",
+    "E615": "a normal randomisation without a clip wider than its dimension's bound",
+    # physical sense of the world at the start
+    "E620": "an object below the floor",
+    "E621": "an object beyond the workspace (10 m from the robot base)",
+    "E622": "an object overlapping a part of the robot fixed in every configuration",
+    "E623": "two objects overlapping at the start",
+    "E624": "an object too wide for the hole or slot the task puts it in",
+    "E625": "a hole deeper than its object is high",
     # learning
     "E701": "unknown reward term",
     "E702": "unknown or bad reward term argument",
@@ -85,4 +94,5 @@ CODES: dict[str, str] = {
     "W103": "skill has no registered implementation: the tree can be exported but not executed",
     "W104": "learn setting or objective with no effect",
     "W105": "the time limit cut the search after a plan was found (the plan may vary)",
+    "W106": "a randomisation can draw a world the checks of the start refuse (E620-E625)",
 }

@@ -202,7 +202,7 @@ def test_formatter_keeps_comparisons_whole() -> None:
         ("box.size.z += uniform(-99, 0) mm", True),
         ("box.size.z += uniform(-100, 0) mm", False),
         ("peg.mass = uniform(0, 1) kg", False),
-        ("box.pose.z += normal(0, 1) m", True),  # a pose has no bounds
+        ("box.pose.z += normal(0, 1) mm", True),  # a pose has no bounds
     ],
 )
 def test_randomisations_that_can_leave_the_bounds_are_e610(

@@ -30,6 +30,9 @@ world {
 goal inserted(peg, box)
 """
 
+#: The box of WORLD, to give it more properties.
+BOX = "box: HoleBox { pose (0.5, 0, 0.3) m"
+
 LEARN = (
     WORLD.replace("%s", "")
     + """learn {
@@ -94,6 +97,15 @@ CASES: dict[str, str] = {
     "E612": WORLD % "    a1: Pose { relative_to @@arm, offset (0, 0, 1) m }",
     "E613": WORLD.replace("goal", "randomize {\n    arm.start from known { home, s2 }\n}\ngoal")
     % "    s2: Pose { joints @@(0, 0) rad }",
+    "E614": WORLD % "    q: Peg { mass @@2000 kg }",
+    "E615": WORLD.replace("goal", "randomize {\n    box.pose.x += normal(0, @@1) m\n}\ngoal") % "",
+    "E620": WORLD % "    q: PushObject { pose (0.3, 0.3, @@-0.1) m }",
+    "E621": WORLD % "    q: Pose { position @@(20, 0, 0) m }",
+    "E622": WORLD % "    q: PushObject { pose @@(0, 0, 0) m }",
+    "E623": WORLD
+    % "    q: PushObject { pose (0.3, 0.3, 0) m }\n    r: PushObject { pose @@(0.32, 0.3, 0) m }",
+    "E624": WORLD.replace(BOX, BOX + ", hole_radius 4 mm").replace("goal ins", "goal @@ins") % "",
+    "E625": WORLD.replace(BOX, BOX + ", hole_depth @@200 mm") % "",
     "E701": LEARN % "    objective o maximize { @@no_such_term }",
     "E702": LEARN % "    objective o maximize { ee_distance_to_goal { @@colour 3 } }",
     "E703": LEARN % "    optimizer @@simulated_annealing",
@@ -114,6 +126,8 @@ CASES: dict[str, str] = {
     % "",
     "W102": WORLD % "    @@spare: Peg { radius 5 mm }",
     "W104": WORLD.replace("%s", "") + "@@learn {\n    evaluations 3\n}\n",
+    "W106": WORLD.replace("goal", "randomize {\n    box.pose.z += @@uniform(-0.5, 0) m\n}\ngoal")
+    % "",
 }
 
 # Tested below, in test_compile.py or (W105, a planner time limit) in test_planners.py.

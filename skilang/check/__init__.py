@@ -11,6 +11,7 @@ from pathlib import Path
 
 from skilang.check.declarations import check_predicates, check_skills, check_types, collect
 from skilang.check.learn import check_learn
+from skilang.check.physical import check_physical
 from skilang.check.randomize import check_randomize
 from skilang.check.scope import Scope
 from skilang.check.usage import report_unused
@@ -42,6 +43,8 @@ def check_program(program: LoadedProgram, bag: DiagnosticBag) -> TaskModel | Non
     goal = check_goal(scope, [(g, root.path) for g in root.goals])
     randomization = check_randomize(scope, [(r, root.path) for r in root.randomize], objects)
     learning, skills = check_learn(scope, [(b, root.path) for b in root.learn], skills)
+    fluents = {c.predicate for s in skills for c in s.post}
+    check_physical(scope, root, objects, randomization, fluents)
     if is_task(program):
         if not root.goals:
             bag.error(
@@ -57,7 +60,6 @@ def check_program(program: LoadedProgram, bag: DiagnosticBag) -> TaskModel | Non
                 root.path,
                 root.goals[0].span if root.goals else root.span,
             )
-    fluents = {c.predicate for s in skills for c in s.post}
     predicates = [
         PredicateDef(
             name=name,

@@ -58,14 +58,7 @@ def check_types(scope: Scope) -> list[TypeDef]:
             if not check_type_name(scope, node.parent, decl.file, f"the parent of '{name}'"):
                 scope.broken_types.add(name)
             elif scope.inherits_from_itself(name):
-                scope.bag.error(
-                    "E208",
-                    f"type '{name}' inherits from itself through "
-                    + " -> ".join([name, *scope.ancestors(node.parent.text)]),
-                    decl.file,
-                    node.parent.span,
-                )
-                scope.broken_types.add(name)
+                scope.broken_types.add(name)  # reported once per cycle, below
         seen: set[str] = set()
         specs = []
         for prop in node.properties:
@@ -90,11 +83,48 @@ def check_types(scope: Scope) -> list[TypeDef]:
                 source=decl.source(),
             )
         )
+    for cycle in scope.type_cycles():
+        _report_cycle(scope, cycle)
     # A cycle leaves every member broken, not only the one where it was detected.
     for name in list(scope.types.items):
         if scope.has_broken_ancestor(name):
             scope.broken_types.add(name)
     return sorted(out, key=lambda t: t.name)
+
+
+#: The most names of a type cycle an E208 message lists (the first ones and the last).
+CYCLE_NAMES_SHOWN = 8
+
+
+def _report_cycle(scope: Scope, cycle: list[str]) -> None:
+    """One E208 per cycle, at the parent reference of its first-declared member, listing the
+    cycle (a long one shortened): a cycle of N types is one bounded diagnostic, not N that
+    each list all N names."""
+    head = cycle[0]
+    decl = scope.types.get(head)
+    assert decl is not None and decl.node.parent is not None
+    names = [*cycle, head]
+    if len(names) > CYCLE_NAMES_SHOWN + 1:
+        shown = (
+            " -> ".join(names[: CYCLE_NAMES_SHOWN - 2]) + " -> ... -> " + " -> ".join(names[-2:])
+        )
+    else:
+        shown = " -> ".join(names)
+    scope.bag.error(
+        "E208",
+        f"type '{head}' inherits from itself through {shown}"
+        + (f" (a cycle of {len(cycle)} types)" if len(cycle) > CYCLE_NAMES_SHOWN else ""),
+        decl.file,
+        decl.node.parent.span,
+        *(
+            [
+                f"one error for the whole cycle of {len(cycle)} types: give one of them "
+                "another parent"
+            ]
+            if len(cycle) > 1
+            else []
+        ),
+    )
 
 
 def check_typed_params(scope: Scope, params: list[ast.TypedParam], file: str, owner: str) -> None:

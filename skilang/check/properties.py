@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from skilang import ast
+from skilang.check.geometry import PLAUSIBLE
 from skilang.check.quantities import to_si, vector_to_si
 from skilang.model import (
     Bounds,
@@ -148,6 +149,35 @@ def check_bounds(
     return True
 
 
+def check_plausible(
+    scope: Scope,
+    spec: PropertySpec,
+    values: list[float],
+    spans: list[ast.Span],
+    file: str,
+    what: str,
+) -> bool:
+    """Reports (E614) the first value outside the plausible bounds of its dimension (a mass in
+    (0, 1000] kg, `skilang.check.geometry.PLAUSIBLE`), whatever the type declares; True when
+    all are in."""
+    bounds = PLAUSIBLE.get(spec.dimension) if spec.dimension is not None else None
+    if bounds is None or spec.dimension is None:
+        return True
+    for i, (v, span) in enumerate(zip(values, spans, strict=True)):
+        if not bounds.contains(v):
+            unit = si_unit(NAMED_DIMS[spec.dimension])
+            where = f" (component {i + 1})" if spec.size is not None else ""
+            scope.bag.error(
+                "E614",
+                f"{what}{where} is {v:.6g} {unit}: a {spec.dimension} must be {bounds.text(unit)}",
+                file,
+                span,
+                f"the plausible values of a {spec.dimension} (docs/language.md, physical checks)",
+            )
+            return False
+    return True
+
+
 def describe_kind(spec: PropertySpec) -> str:
     if spec.kind == "ref":
         return f"a reference to a {spec.ref_type or 'object'}"
@@ -177,7 +207,11 @@ def property_value(
                 mismatch()
                 return None
             v = to_si(ctx, value, dim, what)
-            if v is None or not check_bounds(scope, spec, [v], [value.span], file, what):
+            if (
+                v is None
+                or not check_bounds(scope, spec, [v], [value.span], file, what)
+                or not check_plausible(scope, spec, [v], [value.span], file, what)
+            ):
                 return None
             # a checked number: built without validating it again (`ast.trusted`)
             return ast.trusted(
@@ -206,8 +240,11 @@ def property_value(
             )
             return None
         vs = vector_to_si(ctx, value, dim, what)
-        if vs is None or not check_bounds(
-            scope, spec, vs, [i.span for i in value.items], file, what
+        spans = [i.span for i in value.items]
+        if (
+            vs is None
+            or not check_bounds(scope, spec, vs, spans, file, what)
+            or not check_plausible(scope, spec, vs, spans, file, what)
         ):
             return None
         return VectorValue(values=vs, unit=si_unit(dim))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from skilang import ast
+from skilang.check.geometry import MAX_UNCLIPPED_STD, PLAUSIBLE
 from skilang.check.quantities import to_si
 from skilang.check.scope import Scope
 from skilang.model import (
@@ -42,6 +43,9 @@ def check_randomize(
         for p in block.perturbations:
             result = _perturbation(scope, p, file)
             if result is None:
+                continue
+            dimension = perturbation_dimension(scope, result)
+            if dimension is not None and not check_spread(scope, p, result, dimension, file):
                 continue
             if world and not _within_bounds(scope, p, result, world, file):
                 continue
@@ -327,7 +331,8 @@ def _is_joint_configuration(scope: Scope, obj: str, t: str) -> bool:
     return decl is not None and any(a.name.text == "joints" for a in decl.node.properties)
 
 
-def _nominal(value: PropertyValue | None, component: int | None) -> float | None:
+def nominal_component(value: PropertyValue | None, component: int | None) -> float | None:
+    """The nominal value of a scalar, or of one component of a vector or pose."""
     if isinstance(value, ScalarValue):
         return value.value
     if isinstance(value, VectorValue) and component is not None:
@@ -369,7 +374,8 @@ def _within_bounds(
             f"'{p.object}.{p.property}' has only {len(value.values)} components",
         )
         return False
-    if spec.bounds is None:
+    plausible = PLAUSIBLE.get(spec.dimension) if spec.dimension is not None else None
+    if spec.bounds is None and plausible is None:
         return True
     d = p.distribution
     lo, hi = (d.a, d.b) if d.kind == "uniform" else (-math.inf, math.inf)
@@ -377,25 +383,68 @@ def _within_bounds(
         lo = min(max(lo, p.clip_low), p.clip_high)
         hi = min(max(hi, p.clip_low), p.clip_high)
     if p.mode == "add":
-        nominal = _nominal(value, p.component)
+        nominal = nominal_component(value, p.component)
         if nominal is None:
             return True  # the nominal value is broken and was reported there
         lo, hi = nominal + lo, nominal + hi
-    bad = next((v for v in (lo, hi) if not spec.bounds.contains(v)), None)
-    if bad is None:
-        return True
     unit = p.unit
     u = "" if unit == "1" else f" {unit}"
-    reach = "is unbounded" if math.isinf(bad) else f"can reach {bad:.12g}{u}"
+    # the type's own bounds first (E610), then the plausible ones of the dimension (E614)
+    for code, bounds, why in (
+        ("E610", spec.bounds, ""),
+        ("E614", plausible, f" (plausible values of a {spec.dimension})"),
+    ):
+        if bounds is None:
+            continue
+        bad = next((v for v in (lo, hi) if not bounds.contains(v)), None)
+        if bad is None:
+            continue
+        reach = "is unbounded" if math.isinf(bad) else f"can reach {bad:.12g}{u}"
+        scope.bag.error(
+            code,
+            f"{p.target} must stay {bounds.text(unit)}{why}, but its randomisation {reach}",
+            file,
+            node.distribution.span,
+            "narrow the distribution or clip it (`clip 2 mm`, `clip [low, high] unit`) so that "
+            "every drawn value is allowed",
+        )
+        return False
+    return True
+
+
+def check_spread(
+    scope: Scope, node: ast.Perturbation, p: Perturbation, dimension: str, file: str
+) -> bool:
+    """E615 for a normal without a clip whose standard deviation exceeds the bound on
+    unclipped noise of its dimension (MAX_UNCLIPPED_STD): its draws are unbounded, and so
+    wide a spread draws other worlds, not perturbations of this one. True when it is fine."""
+    bound = MAX_UNCLIPPED_STD.get(dimension)
+    d = p.distribution
+    if bound is None or d.kind != "normal" or p.clip_low is not None or d.b <= bound:
+        return True
+    u = "" if p.unit == "1" else f" {p.unit}"
     scope.bag.error(
-        "E610",
-        f"{p.target} must stay {spec.bounds.text(unit)}, but its randomisation {reach}",
+        "E615",
+        f"the noise on {p.target} is a normal without a clip whose standard deviation, "
+        f"{d.b:.6g}{u}, is above the {bound:.6g}{u} an unclipped {dimension} noise may have",
         file,
-        node.distribution.span,
-        "narrow the distribution or clip it (`clip 2 mm`, `clip [low, high] unit`) so that "
-        "every drawn value is allowed",
+        node.distribution.b.span,
+        f"clip it (`clip {2 * bound:.3g}{u}` for `+=`, `clip [low, high] unit` for `=`), or "
+        "narrow it: its draws are unbounded",
     )
     return False
+
+
+def perturbation_dimension(scope: Scope, p: Perturbation) -> str | None:
+    """The dimension name of what a checked perturbation draws (a pose's x y z are lengths,
+    its roll pitch yaw angles)."""
+    t = scope.object_type(p.object)
+    spec = scope.property_spec(t, p.property) if t is not None else None
+    if spec is None:
+        return None
+    if spec.kind == "pose":
+        return "length" if (p.component or 0) < 3 else "angle"
+    return spec.dimension
 
 
 def check_start_lengths(

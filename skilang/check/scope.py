@@ -81,6 +81,9 @@ class _Hierarchy:
     cyclic: set[str]
     #: the members of each cycle of the hierarchy (the types that inherit from themselves)
     on_cycle: set[str]
+    #: each cycle once, its members in parent order from the one declared first (which the
+    #: one diagnostic of the cycle names)
+    cycles: list[list[str]] = field(default_factory=list)
 
     @classmethod
     def build(cls, types: Table[ast.TypeDecl]) -> _Hierarchy:
@@ -112,8 +115,12 @@ class _Hierarchy:
                 stack.extend((c, False) for c in children.get(node, ()))
         cyclic = {name for name in parent if name not in interval}
         on_cycle: set[str] = set()
+        cycles: list[list[str]] = []
         settled: set[str] = set()
-        for name in cyclic:  # each walk stops at a settled type: linear over all of them
+        order = {name: i for i, name in enumerate(parent)}  # declaration order
+        for name in sorted(cyclic, key=order.__getitem__):
+            # each walk stops at a settled type: linear over all of them, and each cycle is
+            # found once, by the walk that enters it first
             path: list[str] = []
             index: dict[str, int] = {}
             current: str | None = name
@@ -122,9 +129,12 @@ class _Hierarchy:
                 path.append(current)
                 current = parent.get(current)
             if current is not None and current in index:
-                on_cycle.update(path[index[current] :])
+                cycle = path[index[current] :]
+                first = min(range(len(cycle)), key=lambda i: order[cycle[i]])
+                cycles.append(cycle[first:] + cycle[:first])
+                on_cycle.update(cycle)
             settled.update(path)
-        return cls(len(types.items), parent, interval, cyclic, on_cycle)
+        return cls(len(types.items), parent, interval, cyclic, on_cycle, cycles)
 
     def walk(self, type_name: str) -> list[str]:
         """The type, its parent, grandparent, ... (each once; an undeclared name ends it)."""
@@ -157,6 +167,9 @@ class Scope:
     #: Types whose parent chain is broken or cyclic; subtype checks involving them are skipped
     #: so that one bad declaration does not cascade into many errors.
     broken_types: set[str] = field(default_factory=set)
+    #: Objects with a property value in error (filled by `check_objects`): the physical checks
+    #: skip them, so that one bad value is one diagnostic, not a cascade about its geometry.
+    broken_objects: set[str] = field(default_factory=set)
     #: Checked property specifications by type and property name (filled by `check_types`).
     specs: dict[str, dict[str, PropertySpec]] = field(default_factory=dict)
     # Indexes of the declarations (which are complete after `collect`), built on first use;
@@ -191,6 +204,11 @@ class Scope:
     def inherits_from_itself(self, type_name: str) -> bool:
         """True when the type's parent chain leads back to it (a cycle)."""
         return type_name in self.hierarchy().on_cycle
+
+    def type_cycles(self) -> list[list[str]]:
+        """Each cycle of the type hierarchy once: its members in parent order, starting at the
+        one declared first."""
+        return self.hierarchy().cycles
 
     def _upward(self, type_name: str, known: dict[Any, Any], prop: str | None) -> _Walk:
         """The walk up from `type_name` until a type already in `known` (keyed by the type,

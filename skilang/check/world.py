@@ -53,6 +53,7 @@ def check_objects(scope: Scope) -> list[WorldObject]:
                     decl.file,
                     assign.name.span,
                 )
+                scope.broken_objects.add(name)
                 continue
             found = declared.get((type_name, pname))
             if found is None:
@@ -69,8 +70,10 @@ def check_objects(scope: Scope) -> list[WorldObject]:
                     assign.name.span,
                     f"properties of {type_name}: {known}",
                 )
+                scope.broken_objects.add(name)
                 continue
             if spec is None:
+                scope.broken_objects.add(name)
                 continue  # its declaration is broken and was reported there
             written = assign.value
             key = None
@@ -85,7 +88,9 @@ def check_objects(scope: Scope) -> list[WorldObject]:
             value = property_value(
                 scope, spec, written, decl.file, f"property '{pname}' of '{name}'"
             )
-            if value is not None:
+            if value is None:
+                scope.broken_objects.add(name)
+            else:
                 props[pname] = value
                 if key is not None:
                     numbers[key] = value  # immutable (frozen, no list): shared by the objects
