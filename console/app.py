@@ -3,7 +3,9 @@ stream per run, and the files of the served folder that the views link to.
 
 The server keeps nothing a restart loses: every answer is read from the served folder (task
 files, run directories), and what it starts runs in processes of their own. All paths come in
-as names relative to the folder and pass `Root.resolve`.
+as names relative to the folder and pass `Root.resolve`. Every request first passes the guard
+(security.py: Host, token, Origin, Content-Type); every body is a bounded, flat JSON object
+whose fields have the types their form says (`FORMS`).
 """
 
 from __future__ import annotations
@@ -11,13 +13,16 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
 import anyio
 from skilang.console import export, launch, runs, task_view, watch
 from skilang.console.paths import PathRefused, Root
+from skilang.console.security import Guard, GuardMiddleware
 from starlette.applications import Starlette
+from starlette.middleware import Middleware
 from starlette.requests import Request
 from starlette.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from starlette.routing import Route
@@ -39,6 +44,27 @@ SERVED_TYPES = {
 }
 POLL_S = 0.5
 MAX_BODY = 64 << 10
+#: The deepest nesting a body may have (the forms are flat: an object, at most a list in it);
+#: the bound comes before parsing, so a deep body costs neither the stack nor the time.
+MAX_DEPTH = 64
+
+#: The JSON types a form field takes: a text field a string or a number (the page sends
+#: strings, scripts may send numbers), a name (a path, a choice) a string; `null` is "not
+#: given". Fields not listed are refused.
+TEXT: tuple[type, ...] = (str, int, float)
+NAME: tuple[type, ...] = (str,)
+_LEARN = {**{name: TEXT for name in launch.FIELDS}, "optimizer": NAME, "executor": NAME}
+FORMS: dict[str, dict[str, tuple[type, ...]]] = {
+    "start": {"task": NAME, **_LEARN},
+    "resume": {"run": NAME, **_LEARN},
+    "stop": {"run": NAME},
+    "validate": {"run": NAME, "worlds": TEXT, "starts": NAME, "top": TEXT, "ranks": (*TEXT, list)},
+    "watch": {"run": NAME, "id": TEXT, "seed": TEXT, "start": NAME, "camera": NAME},
+    "export": {"run": NAME, "rank": TEXT},
+}
+_JSON_NAMES = {
+    str: "a string", int: "a number", float: "a number", list: "a list", dict: "an object",
+}  # fmt: skip
 
 
 class ApiError(Exception):
@@ -82,19 +108,91 @@ def _run_folder(request: Request, name: str | None) -> Path:
     folder = _path(request, name, "run")
     if not folder.is_dir() or not runs.is_run(folder):
         raise ApiError(404, "run: not a learning run directory", "run")
+    links = runs.leaving_links(_root(request), folder)
+    if links:  # their targets' content would show in what the run's records say
+        raise ApiError(
+            403, f"run: {', '.join(links)}: a symbolic link out of the served folder", "run"
+        )
     return folder
 
 
-async def _body(request: Request) -> dict[str, Any]:
-    raw = await request.body()
-    if len(raw) > MAX_BODY:
-        raise ApiError(413, "the request is too large")
+_SPECIAL = re.compile(rb'["\\\[\]{}]')
+
+
+def _too_deep(raw: bytes, limit: int = MAX_DEPTH) -> bool:
+    """Whether the JSON text `raw` nests brackets deeper than `limit` (strings skipped; one
+    pass over the special bytes, so linear whatever the body)."""
+    depth, in_string, escaped_at = 0, False, -1
+    for m in _SPECIAL.finditer(raw):
+        at, byte = m.start(), raw[m.start()]
+        if in_string:
+            if at == escaped_at:
+                continue  # the character after a backslash
+            if byte == 0x5C:
+                escaped_at = at + 1
+            elif byte == 0x22:
+                in_string = False
+        elif byte == 0x22:
+            in_string = True
+        elif byte in (0x5B, 0x7B):
+            depth += 1
+            if depth > limit:
+                return True
+        elif byte in (0x5D, 0x7D):
+            depth -= 1
+    return False
+
+
+def _type_name(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "a boolean"
+    return _JSON_NAMES.get(type(value), type(value).__name__)
+
+
+def _check_fields(data: dict[str, Any], form: str) -> None:
+    """Every field of `data` is one of form `form`'s with a type it takes (400 naming the
+    field otherwise): what the handlers then read is a string, a number or a flat list."""
+    fields = FORMS[form]
+    for name, value in data.items():
+        if name not in fields:
+            raise ApiError(400, f"{name}: not a field of this form", name)
+        want = fields[name]
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, want):
+            wanted = " or ".join(dict.fromkeys(_JSON_NAMES[t] for t in want))
+            raise ApiError(400, f"{name}: expected {wanted}, got {_type_name(value)}", name)
+        if isinstance(value, list) and any(
+            isinstance(v, bool) or not isinstance(v, TEXT) for v in value
+        ):
+            raise ApiError(400, f"{name}: a list of numbers or strings", name)
+
+
+async def _body(request: Request, form: str) -> dict[str, Any]:
+    """The request's body: a JSON object of at most MAX_BODY bytes and MAX_DEPTH levels with
+    the fields of `form` (413 / 400 with a clear message otherwise). Read in chunks, so a huge
+    body is refused without being held."""
+    length = request.headers.get("content-length")
+    if length is not None and (not length.isascii() or not length.isdigit()):
+        raise ApiError(400, "Content-Length: not a whole number")
+    if length is not None and int(length) > MAX_BODY:
+        raise ApiError(413, f"the request body is larger than {MAX_BODY >> 10} KiB")
+    raw = bytearray()
+    async for chunk in request.stream():
+        raw += chunk
+        if len(raw) > MAX_BODY:
+            raise ApiError(413, f"the request body is larger than {MAX_BODY >> 10} KiB")
+    if _too_deep(bytes(raw)):
+        raise ApiError(400, f"the request body nests deeper than {MAX_DEPTH} levels")
     try:
-        data = json.loads(raw or b"{}")
-    except ValueError:
+        data = json.loads(bytes(raw) or b"{}")
+    except (ValueError, RecursionError):
         raise ApiError(400, "the request body is not JSON") from None
     if not isinstance(data, dict):
         raise ApiError(400, "the request body must be a JSON object")
+    _check_fields(data, form)
     return data
 
 
@@ -121,7 +219,7 @@ async def page_file(request: Request) -> Response:
 
 def _plotly_js() -> Path:
     """Plotly's JavaScript as its Python package ships it: the console works offline."""
-    import plotly
+    import plotly  # type: ignore[import-untyped]
 
     return Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
 
@@ -172,16 +270,16 @@ async def _launched(request: Request, job: Any, *args: Any) -> Response:
 
 
 async def run_start(request: Request) -> Response:
-    return await _launched(request, launch.start, await _body(request))
+    return await _launched(request, launch.start, await _body(request, "start"))
 
 
 async def run_resume(request: Request) -> Response:
-    form = await _body(request)
+    form = await _body(request, "resume")
     return await _launched(request, launch.resume, _run_folder(request, form.get("run")), form)
 
 
 async def run_stop(request: Request) -> Response:
-    form = await _body(request)
+    form = await _body(request, "stop")
     folder = _run_folder(request, form.get("run"))
     try:
         pid = await _threaded(launch.stop, folder)
@@ -210,7 +308,7 @@ async def run_view(request: Request) -> Response:
 
 def _signature(folder: Path) -> tuple[Any, ...]:
     """What changes when a run records an evaluation, stops, starts or is validated."""
-    stats = []
+    stats: list[tuple[int, int] | None] = []
     for name in ("evaluations.csv", "run.json", "validation-known.json", "validation-all.json"):
         try:
             st = (folder / name).stat()
@@ -273,7 +371,7 @@ async def evaluation(request: Request) -> Response:
 
 
 async def validate_start(request: Request) -> Response:
-    form = await _body(request)
+    form = await _body(request, "validate")
     folder = _run_folder(request, form.get("run"))
     try:
         await _threaded(launch.validate, _root(request), folder, form)
@@ -285,14 +383,14 @@ async def validate_start(request: Request) -> Response:
 
 
 async def watch_start(request: Request) -> Response:
-    form = await _body(request)
+    form = await _body(request, "watch")
     folder = _run_folder(request, form.get("run"))
     try:
         made = await _threaded(watch.start, _root(request), folder, form)
     except runs.RunUnreadable as exc:
         raise ApiError(422, str(exc)) from None
     except ValueError as exc:
-        raise ApiError(400, str(exc)) from None
+        raise ApiError(400, str(exc), _field_of(str(exc), FORMS["watch"])) from None
     return _json(watch.state(_root(request), made), 202)
 
 
@@ -302,13 +400,19 @@ async def watch_list(request: Request) -> Response:
 
 
 async def export_policy(request: Request) -> Response:
-    form = await _body(request)
+    form = await _body(request, "export")
     folder = _run_folder(request, form.get("run"))
     try:
         made = await _threaded(export.export, _root(request), folder, form)
     except ValueError as exc:
-        raise ApiError(400, str(exc)) from None
+        raise ApiError(400, str(exc), _field_of(str(exc), FORMS["export"])) from None
     return _json(made)
+
+
+def _field_of(message: str, fields: dict[str, Any]) -> str | None:
+    """The form field a refusal's message starts with (`rank: ...`), if it names one."""
+    name = message.partition(":")[0]
+    return name if name in fields else None
 
 
 async def api_error(request: Request, exc: Exception) -> Response:
@@ -322,8 +426,10 @@ async def internal_error(request: Request, exc: Exception) -> Response:
     return _json({"error": f"internal error: {type(exc).__name__}: {first}", "field": None}, 500)
 
 
-def create_app(folder: Path) -> Starlette:
-    """The console over `folder` (the folder must exist)."""
+def create_app(folder: Path, guard: Guard | None = None) -> Starlette:
+    """The console over `folder` (the folder must exist), behind `guard` (default: a console
+    listening on 127.0.0.1:8765 without a token, as `skilang serve` starts by default)."""
+    guard = guard if guard is not None else Guard.for_address("127.0.0.1", 8765)
     app = Starlette(
         routes=[
             Route("/", index),
@@ -344,6 +450,8 @@ def create_app(folder: Path) -> Starlette:
             Route("/api/export", export_policy, methods=["POST"]),
         ],
         exception_handlers={ApiError: api_error, Exception: internal_error},
+        middleware=[Middleware(GuardMiddleware, guard=guard)],
     )
     app.state.root = Root(folder)
+    app.state.guard = guard
     return app

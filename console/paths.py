@@ -57,9 +57,16 @@ class Root:
         """`path` (inside the root) as the name requests use."""
         return Path(os.path.realpath(path)).relative_to(self.path).as_posix()
 
+    def inside(self, path: Path) -> bool:
+        """Whether `path`'s real location (symbolic links followed) exists inside the root."""
+        real = Path(os.path.realpath(path))
+        return (real == self.path or real.is_relative_to(self.path)) and real.exists()
+
     def walk(self) -> Iterator[tuple[Path, list[str], list[str]]]:
         """os.walk over the root that stays inside it: no symlinked folders, no skipped or
-        hidden folders, at most MAX_DEPTH levels and MAX_ENTRIES entries."""
+        hidden folders, no files that are symbolic links leading out of it (or nowhere: a
+        listing must neither name nor open their targets), at most MAX_DEPTH levels and
+        MAX_ENTRIES entries."""
         seen = 0
         base = len(self.path.parts)
         for folder, dirs, files in os.walk(self.path, followlinks=False):
@@ -69,6 +76,7 @@ class Root:
                 d for d in dirs if d not in SKIPPED and not d.startswith(".") and depth < MAX_DEPTH
             )
             seen += len(dirs) + len(files)
-            yield here, dirs, sorted(files)
+            kept = [f for f in files if not (here / f).is_symlink() or self.inside(here / f)]
+            yield here, dirs, sorted(kept)
             if seen > MAX_ENTRIES:
                 return

@@ -18,6 +18,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -28,19 +29,25 @@ from skilang.runtime.learning.records import LOCK, atomic_write
 LAUNCH = "console.json"
 LOG = "console.log"
 
-#: Children this process started, only to reap them when they end (never a source of truth).
+#: Children this process started and has not reaped yet (never a source of truth: the run
+#: directories are). Each has a thread that waits for it (`_reaper`).
 _children: dict[int, subprocess.Popen[bytes]] = {}
+_children_lock = threading.Lock()
 
 
-def _reap() -> None:
-    for pid, child in list(_children.items()):
-        if child.poll() is not None:
-            del _children[pid]
+def _reaper(child: subprocess.Popen[bytes]) -> None:
+    """Waits for `child` to end and reaps it at once, whatever else the console is doing: a
+    learner the console stopped (or that finished) must not stay a zombie until some request
+    happens to look at it. A thread per child, not a SIGCHLD handler: uvicorn owns the main
+    thread's signals, and a handler that reaps every child would steal the exit status that
+    `subprocess.run` elsewhere in this process waits for."""
+    child.wait()
+    with _children_lock:
+        _children.pop(child.pid, None)
 
 
 def alive(pid: int) -> bool:
     """Whether `pid` runs (and is not a zombie) and is a skilang command line."""
-    _reap()
     if pid <= 0:
         return False
     try:
@@ -133,7 +140,9 @@ def spawn(folder: Path, arguments: list[str], cwd: Path, stdout: Path | None = N
             start_new_session=True,
             close_fds=True,
         )
-    _children[child.pid] = child
+    with _children_lock:
+        _children[child.pid] = child
+    threading.Thread(target=_reaper, args=(child,), name=f"reap-{child.pid}", daemon=True).start()
     record = {
         "pid": child.pid,
         "arguments": arguments,

@@ -2,14 +2,21 @@
 the directories themselves (run.json, scenario.json, evaluations.csv, validation-*.json).
 
 A run's own scenario.json says what it learned (parameters with units, objectives, the success
-requirement), so a run stays readable after its task file changed or moved.
+requirement), so a run stays readable after its task file changed or moved. A record without
+it (the project commits its runs' records without what the task rebuilds: docs/results,
+benchmarks/results) has it recomputed from the run's task file, followed as run.json says
+(records.task_path: relative to the run, or an old absolute path found again above it), and
+says so; where the task is gone or no longer fits the records, the scenario is shown absent.
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 import os
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -27,14 +34,31 @@ from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.learning.summary import front_of, hypervolume_curve
 from skilang.runtime.learning.validation import ValidateError, by_evaluation, read_validation
 
+from skilang.compiler import compile_file
+from skilang.diagnostics import render_text
+from skilang.frontend import task_hash
 from skilang.scenario import Scenario
 
 SCENARIO = "scenario.json"
+SUMMARY = "summary.json"
 _SCENARIO_MAX_BYTES = 16 << 20
+_SUMMARY_MAX_BYTES = 16 << 20
+#: The files of a run directory the console reads (a symbolic link among them that leaves the
+#: served folder makes the run refused: its target's content would show in the messages).
+RECORD_FILES = (
+    SETTINGS, SCENARIO, EVALUATIONS, SUMMARY, "pareto.csv", processes.LAUNCH, processes.LOG,
+    "validation-known.json", "validation-unknown.json", "validation-all.json",
+)  # fmt: skip
 
 
 class RunUnreadable(ValueError):
     """A run directory whose records cannot be read as they are (the message says why)."""
+
+
+class ScenarioAbsent(RunUnreadable):
+    """A record without scenario.json whose scenario cannot be recomputed from its task (gone,
+    not compiling, or changed so that it no longer fits the records): the run is shown without
+    it."""
 
 
 def status_of(folder: Path, settings: RunSettings | None, recorded: int) -> dict[str, Any]:
@@ -70,11 +94,26 @@ def is_run(folder: Path) -> bool:
     if (folder / SETTINGS).is_file():
         return True
     record = processes.launch_record(folder)
-    return bool(record and (record.get("arguments") or [None])[0] == "learn")
+    arguments = record.get("arguments") if record else None
+    return isinstance(arguments, list) and bool(arguments) and arguments[0] == "learn"
+
+
+def leaving_links(root: Root, folder: Path) -> list[str]:
+    """The record files of `folder` that are symbolic links out of the served folder (or
+    dangling), by name (never their targets)."""
+    out = []
+    for name in RECORD_FILES:
+        path = folder / name
+        if path.is_symlink():
+            real = Path(os.path.realpath(path))
+            if not real.is_relative_to(root.path) or not real.exists():
+                out.append(name)
+    return out
 
 
 def list_runs(root: Root) -> list[dict[str, Any]]:
-    """Every run directory under the root, newest first: name, task, status, counts."""
+    """Every run directory under the root, newest first: name, folder (the run's parent, as a
+    name under the root: the page groups by it), task, status, counts."""
     out = []
     for folder, dirs, _files in root.walk():
         if not is_run(folder):
@@ -87,7 +126,17 @@ def list_runs(root: Root) -> list[dict[str, Any]]:
 
 def run_entry(root: Root, folder: Path) -> dict[str, Any]:
     """One line of the runs view (cheap: counts rows, parses nothing else)."""
-    entry: dict[str, Any] = {"path": root.name_of(folder), "name": folder.name}
+    path = root.name_of(folder)
+    parent = path.rpartition("/")[0]
+    entry: dict[str, Any] = {"path": path, "name": folder.name, "folder": parent}
+    links = leaving_links(root, folder)
+    if links:
+        entry.update(
+            error=f"{', '.join(links)}: a symbolic link out of the served folder (refused)",
+            recorded=0,
+            status={"state": "stopped", "pid": None},
+        )
+        return entry
     settings: RunSettings | None = None
     try:
         settings = RunDirectory.read_settings(folder)
@@ -100,7 +149,7 @@ def run_entry(root: Root, folder: Path) -> dict[str, Any]:
     if settings is not None:
         entry.update(
             task_file=settings.task_file,
-            task=_task_name(root, settings.task_file),
+            task=_task_name(root, Path(settings.task_file)),
             optimizer=settings.optimizer,
             evaluations=settings.evaluations,
             worlds=settings.worlds,
@@ -114,15 +163,16 @@ def run_entry(root: Root, folder: Path) -> dict[str, Any]:
     return entry
 
 
-def _task_name(root: Root, task_file: str) -> str:
-    """The task file as a name under the root where it is one, else as recorded."""
+def _task_name(root: Root, task_file: Path) -> str:
+    """The task file as a name under the root where it is one, else as a path."""
     try:
-        return root.name_of(Path(task_file))
+        return root.name_of(task_file)
     except ValueError:
-        return task_file
+        return str(task_file)
 
 
 def read_scenario(folder: Path) -> Scenario:
+    """The run's scenario.json as recorded (RunUnreadable when it cannot be read)."""
     path = folder / SCENARIO
     try:
         if path.stat().st_size > _SCENARIO_MAX_BYTES:
@@ -134,24 +184,107 @@ def read_scenario(folder: Path) -> Scenario:
         raise RunUnreadable(f"{SCENARIO}: not a scenario this skilang wrote ({exc})") from None
 
 
+#: Compiled tasks by (file, size, mtime): (scenario or None, the first error, content hash).
+#: Many committed records share one task; a cache of what the file says, never state.
+_compiled: dict[tuple[str, int, int], tuple[Scenario | None, str, str]] = {}
+_compiled_lock = threading.Lock()
+_COMPILED_SIZE = 16
+
+
+def _compile(path: Path) -> tuple[Scenario | None, str, str]:
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    with _compiled_lock:
+        if key in _compiled:
+            return _compiled[key]
+    result = compile_file(str(path))
+    error = ""
+    if not result.ok or result.scenario is None:
+        first = next((d for d in result.diagnostics if d.severity == "error"), None)
+        error = render_text(first, result.sources).splitlines()[0] if first else "no scenario"
+    made = (result.scenario if not error else None, error, task_hash(result.check))
+    with _compiled_lock:
+        if len(_compiled) >= _COMPILED_SIZE:
+            _compiled.pop(next(iter(_compiled)))
+        _compiled[key] = made
+    return made
+
+
+def recompute_scenario(folder: Path, settings: RunSettings) -> tuple[Scenario, str]:
+    """The scenario of a record without scenario.json, compiled from its task file (followed
+    as run.json says), with a note saying so. ScenarioAbsent when the task is not found, does
+    not compile, or changed since the run so that its objectives differ from the records'
+    (summary.json); a changed task whose objectives agree is used, and the note says it
+    changed (its parameters must then also fit evaluations.csv: `read_records` checks)."""
+    absent = f"{SCENARIO}: absent from the record"
+    task = Path(settings.task_file)  # run.json's, followed (RunDirectory.read_settings)
+    if not task.is_file():
+        raise ScenarioAbsent(
+            f"{absent}, and the run's task file {settings.task_file} is not found (relative "
+            "to the run, or its trailing parts above it) to recompute it from"
+        )
+    try:
+        scenario, error, digest = _compile(task)
+    except OSError as exc:
+        raise ScenarioAbsent(
+            f"{absent}; the run's task file cannot be read: {exc.strerror}"
+        ) from None
+    if scenario is None:
+        raise ScenarioAbsent(f"{absent}, and the run's task does not compile: {error}")
+    note = f"{SCENARIO} is absent from the record: recomputed from the task file {task}"
+    if settings.task_hash is not None and digest != settings.task_hash:
+        ran = _summary_objectives(folder)
+        declared = [(o.name, o.direction) for o in scenario.objectives]
+        if ran is not None and ran != declared:
+            raise ScenarioAbsent(
+                f"{absent}, and the run's task changed since the run (content hash {digest}, "
+                f"the run's {settings.task_hash}): its objectives are not the run's"
+            )
+        note += (
+            f", which changed since the run (content hash {digest}, the run's "
+            f"{settings.task_hash}): its objectives and parameters agree with the records, "
+            "but what else changed (the randomisation, the starts) is the task's of today"
+        )
+    return scenario, note
+
+
+def _summary_objectives(folder: Path) -> list[tuple[str, str]] | None:
+    """The objectives (name, direction) summary.json says the run had, None without one."""
+    path = folder / SUMMARY
+    with contextlib.suppress(OSError, ValueError, TypeError, KeyError, AttributeError):
+        if path.stat().st_size <= _SUMMARY_MAX_BYTES:
+            data = json.loads(path.read_bytes())
+            return [(str(o["name"]), str(o["direction"])) for o in data["objectives"]]
+    return None
+
+
 @dataclass
 class RunRecords:
-    """A run's settings, scenario and evaluations (in id order), as recorded."""
+    """A run's settings, scenario and evaluations (in id order), as recorded; `notes` say what
+    was not recorded and was recomputed."""
 
     folder: Path
     settings: RunSettings
     scenario: Scenario
     evaluations: list[Evaluation]
     optimizer_s: list[float]
+    notes: list[str] = field(default_factory=list)
 
 
 def read_records(folder: Path) -> RunRecords:
-    """Reads the run in `folder` (RunUnreadable with the file and reason otherwise)."""
+    """Reads the run in `folder` (RunUnreadable with the file and reason otherwise;
+    ScenarioAbsent when its scenario is neither recorded nor to be recomputed)."""
     try:
         settings = RunDirectory.read_settings(folder)
     except RunDirectoryError as exc:
         raise RunUnreadable(str(exc)) from None
-    scenario = read_scenario(folder)
+    notes: list[str] = []
+    recorded = (folder / SCENARIO).exists() or (folder / SCENARIO).is_symlink()
+    if recorded:
+        scenario = read_scenario(folder)
+    else:
+        scenario, note = recompute_scenario(folder, settings)
+        notes.append(note)
     directory = RunDirectory(
         folder,
         SearchSpace(scenario.parameters),
@@ -163,9 +296,14 @@ def read_records(folder: Path) -> RunRecords:
         try:
             rows = directory.read()
         except RunDirectoryError as exc:
+            if not recorded:  # the recomputed scenario does not fit: the task changed
+                raise ScenarioAbsent(
+                    f"{SCENARIO}: absent from the record, and the run's task as it is now does "
+                    f"not fit its evaluations ({exc})"
+                ) from None
             raise RunUnreadable(str(exc)) from None
     rows.sort(key=lambda r: r[0].id)
-    return RunRecords(folder, settings, scenario, [e for e, _ in rows], [t for _, t in rows])
+    return RunRecords(folder, settings, scenario, [e for e, _ in rows], [t for _, t in rows], notes)
 
 
 def _finite(x: float) -> float | None:
@@ -204,7 +342,10 @@ def run_document(root: Root, folder: Path, *, since: int = -1) -> dict[str, Any]
     validations. Reads everything from the directory."""
     if not (folder / SETTINGS).exists():  # a learner the console started, still compiling
         return {**run_entry(root, folder), "settings": None, "evaluations_list": []}
-    records = read_records(folder)
+    try:
+        records = read_records(folder)
+    except ScenarioAbsent as exc:
+        return absent_document(root, folder, str(exc))
     s = records.settings
     required = s.require_success
     objectives = records.scenario.objectives
@@ -231,6 +372,35 @@ def run_document(root: Root, folder: Path, *, since: int = -1) -> dict[str, Any]
         "validations": validations(folder),
         "validating": processes.starting_pid(folder / "validate") is not None,
         "validate_log": processes.log_tail(folder / "validate", 3),
+        "notes": records.notes,
+        "absent": {},
+    }
+
+
+def absent_document(root: Root, folder: Path, why: str) -> dict[str, Any]:
+    """The run view of a record whose scenario is absent: its settings, status and
+    validations, no evaluations (they cannot be read without the parameters and objectives),
+    and `absent` saying why."""
+    settings = RunDirectory.read_settings(folder)
+    return {
+        **run_entry(root, folder),
+        "settings": settings.model_dump(),
+        "parameters": [],
+        "objectives": [],
+        "requirement": settings.require_success,
+        "evaluations_list": [],
+        "failed_evaluations": 0,
+        "front": [],
+        "feasible": 0,
+        "closest": [],
+        "hypervolume": 0.0,
+        "hypervolume_curve": [],
+        "eta_s": None,
+        "validations": validations(folder),
+        "validating": False,
+        "validate_log": "",
+        "notes": [],
+        "absent": {SCENARIO: why},
     }
 
 
@@ -239,7 +409,7 @@ def validations(folder: Path) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for starts in ("known", "unknown", "all"):
         try:
-            document = read_validation(folder, starts)  # type: ignore[arg-type]
+            document = read_validation(folder, starts)
         except ValidateError as exc:
             out[starts] = {"error": str(exc)}
             continue

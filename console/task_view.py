@@ -28,11 +28,13 @@ _lock = threading.Lock()
 
 
 def list_tasks(root: Root) -> list[dict[str, Any]]:
-    """Every `.sk` file under the root (tasks and library modules), by name."""
-    out = []
+    """Every `.sk` file under the root (tasks and library modules), by name (a symbolic link
+    by its own name; `Root.walk` leaves out those that lead out of the root)."""
+    out: list[dict[str, Any]] = []
     for folder, _dirs, files in root.walk():
+        where = folder.relative_to(root.path)  # walk's folders are real ones under the root
         out.extend(
-            {"path": root.name_of(folder / f), "name": f[:-3]} for f in files if f.endswith(".sk")
+            {"path": (where / f).as_posix(), "name": f[:-3]} for f in files if f.endswith(".sk")
         )
     return sorted(out, key=lambda t: t["path"])
 

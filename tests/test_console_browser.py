@@ -1,6 +1,8 @@
 """The console in a real browser: Debian's Chromium driven by Selenium through chromedriver,
 against a real `skilang serve` process over a folder with a task, and a real learner, watch
-run and export. Skips with the reason where Chromium or its driver is missing.
+run and export; the attacks a web page can make on it (a hostile page on another port of this
+machine, a DNS-rebound name); its token; and the records the project commits, grouped by
+folder. Skips with the reason where Chromium or its driver is missing.
 
 The screenshots of docs/console.md are taken here: set SKILANG_CONSOLE_SHOTS=docs/console to
 write them there (by default they go to a temporary folder).
@@ -8,12 +10,20 @@ write them there (by default they go to a temporary folder).
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import shutil
+import socket
+import subprocess
+import sys
+import threading
 import time
 from collections.abc import Iterator
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 import pytest
 from helpers import ROOT, peg_without_requirement, skilang, start_console
@@ -28,6 +38,9 @@ pytestmark = [
     ),
 ]
 webdriver = pytest.importorskip("selenium.webdriver")
+#: A name of the attacker's, which the browser resolves to this machine: what DNS rebinding
+#: does (Chromium's --host-resolver-rules stands in for the attacker's DNS server).
+ATTACKER = "attacker.example"
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +76,8 @@ def browser() -> Iterator[Any]:
     from selenium.webdriver.chrome.service import Service
 
     options = Options()
-    flags = ["--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1500,1000"]
+    flags = ["--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1500,1000",
+             f"--host-resolver-rules=MAP {ATTACKER} 127.0.0.1"]  # fmt: skip
     for flag in flags:
         options.add_argument(flag)
     options.binary_location = CHROMIUM  # type: ignore[assignment]
@@ -222,3 +236,216 @@ def test_a_ticked_solution_is_validated_with_its_interval(
     assert browser.find_element("id", "validate-worlds").get_attribute("value") == "2"
     browser.execute_script("document.querySelector('#validation').scrollIntoView()")
     shot(browser, shots, "validation")
+
+
+# ---- attacks by web pages ------------------------------------------------------------------
+
+#: A hostile page: on load it tries, against the console its URL names, every way a page can
+#: send a state-changing request without the console's consent: a "simple" fetch (text/plain,
+#: no preflight; with the cookies of this site too), a JSON fetch (needs a preflight), a form
+#: whose text/plain body reads as JSON, and a fetch from a sandboxed frame (`Origin: null`).
+#: window.__attacks holds how each ended.
+HOSTILE = r"""<!doctype html><html><body><script>
+const target = new URLSearchParams(location.search).get("console") + "api/runs";
+const form = {task: "tasks/peg.sk", evaluations: "3", worlds: "1", episode: "1",
+              optimizer: "random", workers: "1"};
+const body = JSON.stringify(form);
+const tries = [
+  fetch(target, {method: "POST", mode: "no-cors", headers: {"Content-Type": "text/plain"}, body})
+    .then(() => "simple fetch sent", (e) => "simple fetch failed " + e),
+  fetch(target, {method: "POST", mode: "no-cors", credentials: "include", body})
+    .then(() => "simple fetch with cookies sent", (e) => "failed " + e),
+  fetch(target, {method: "POST", headers: {"Content-Type": "application/json"}, body})
+    .then((r) => "json fetch answered " + r.status, (e) => "json fetch blocked"),
+];
+const sink = document.createElement("iframe");
+sink.name = "sink";
+document.body.append(sink);
+const post = document.createElement("form");
+Object.assign(post, {method: "POST", action: target, enctype: "text/plain", target: "sink"});
+const field = document.createElement("input");
+field.name = body.slice(0, -1) + ',"run":"';  // the body reads {..., "run":"="}
+field.value = '"}';
+post.append(field);
+document.body.append(post);
+tries.push(new Promise((done) => { sink.onload = () => done("form posted"); post.submit(); }));
+tries.push(new Promise((done) => addEventListener("message", (ev) => done(ev.data))));
+const sandboxed = document.createElement("iframe");
+sandboxed.sandbox = "allow-scripts";
+sandboxed.srcdoc = "<script>fetch(" + JSON.stringify(target) + ", {method: 'POST', mode: " +
+  "'no-cors', body: " + JSON.stringify(body) + "}).then(() => parent.postMessage('null " +
+  "origin sent', '*'), (e) => parent.postMessage('null origin failed', '*'))<\/script>";
+document.body.append(sandboxed);
+Promise.all(tries).then((r) => { window.__attacks = r; });
+</script></body></html>
+"""
+
+
+class _Hostile(BaseHTTPRequestHandler):
+    def do_GET(self) -> None:  # http.server's name for it
+        data = HOSTILE.encode()
+        self.send_response(200)
+        self.send_header("Content-Type", "text/html; charset=utf-8")
+        self.send_header("Content-Length", str(len(data)))
+        self.end_headers()
+        self.wfile.write(data)
+
+    def log_message(self, *args: object) -> None:
+        pass
+
+
+@pytest.fixture(scope="module")
+def hostile() -> Iterator[str]:
+    """A second HTTP server on another port of 127.0.0.1, serving the hostile page."""
+    server = ThreadingHTTPServer(("127.0.0.1", 0), _Hostile)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield f"http://127.0.0.1:{server.server_address[1]}/"
+    server.shutdown()
+    server.server_close()
+
+
+def _runs(served: Path) -> set[str]:
+    folder = served / "runs"
+    return {p.name for p in folder.iterdir()} if folder.is_dir() else set()
+
+
+def test_a_hostile_page_on_another_port_starts_nothing(
+    browser: Any, url: str, served: Path, hostile: str
+) -> None:
+    before = _runs(served)
+    browser.get(f"{hostile}?console={url}")
+    ended = wait_for(browser, "window.__attacks", 60)
+    assert len(ended) == 5 and "form posted" in ended, ended
+    assert "json fetch blocked" in ended  # no preflight is granted
+    time.sleep(1.0)  # a learner the console started would have made its folder long before
+    assert _runs(served) == before, f"a hostile page started {_runs(served) - before}"
+
+
+def test_a_rebound_name_can_neither_read_nor_drive_the_console(
+    browser: Any, url: str, served: Path
+) -> None:
+    before = _runs(served)
+    port = urlsplit(url).port
+    browser.get(f"http://{ATTACKER}:{port}/")
+    page = browser.find_element("tag name", "body").text
+    assert "is not a name of this console" in page and "skilang console" not in page
+    answers = browser.execute_async_script(
+        """const done = arguments[arguments.length - 1];
+        const form = {task: "tasks/peg.sk", evaluations: "3", worlds: "1", episode: "1",
+                      optimizer: "random", workers: "1"};
+        Promise.all([
+          fetch("/api/tasks").then((r) => r.status),
+          fetch("/api/runs", {method: "POST", headers: {"Content-Type": "application/json"},
+                              body: JSON.stringify(form)}).then((r) => r.status),
+        ]).then(done, (e) => done(String(e)));"""
+    )
+    assert answers == [403, 403]
+    assert _runs(served) == before
+
+
+# ---- the token, and the records the project commits -----------------------------------------
+
+
+@pytest.fixture(scope="module")
+def records(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str]]:
+    """`skilang serve --token` over a copy of the paper's committed records (git's tracked
+    files: no scenario.json) and the task files, as a clone has them, and one record whose task
+    is gone (`elsewhere/run-0`); yields the URL it printed (with its token) and its base URL."""
+    folder = tmp_path_factory.mktemp("records")
+    tracked = subprocess.run(
+        ["git", "-C", str(ROOT), "ls-files", "-z", "--", "docs/results/paper", "tasks"],
+        capture_output=True,
+        check=False,
+    )
+    if tracked.returncode != 0:
+        pytest.skip(f"the committed records need the git checkout: {tracked.stderr.decode()}")
+    for name in (n for n in tracked.stdout.decode().split("\0") if n):
+        (folder / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(ROOT / name, folder / name)
+    # and one whose task is nowhere to be found
+    gone = folder / "elsewhere" / "run-0"
+    shutil.copytree(folder / "docs" / "results" / "paper" / "push" / "run-0", gone)
+    settings = json.loads((gone / "run.json").read_text())
+    (gone / "run.json").write_text(json.dumps({**settings, "task_file": "/nowhere/removed.sk"}))
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = int(s.getsockname()[1])
+    server = subprocess.Popen(
+        [sys.executable, "-m", "skilang", "serve", str(folder), "--port", str(port), "--token"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+    assert server.stderr is not None
+    line = server.stderr.readline().decode()
+    found = re.search(r"(http://127\.0\.0\.1:\d+/)\?token=[\w-]+", line)
+    assert found is not None, line
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                break
+        time.sleep(0.1)
+    yield found.group(0), found.group(1)
+    server.terminate()
+    server.wait(10)
+
+
+def test_the_token_url_opens_the_console_and_leaves_the_address_bar(
+    browser: Any, records: tuple[str, str]
+) -> None:
+    with_token, base = records
+    browser.get(base)
+    browser.delete_all_cookies()
+    browser.get(base)
+    assert "needs its token" in browser.find_element("tag name", "body").text
+    browser.get(with_token)
+    wait_for(browser, "document.querySelectorAll('#run-list [data-run]').length === 21")
+    assert browser.execute_script("return location.search") == ""  # off the address bar
+    assert "token" not in browser.execute_script("return document.cookie")  # HttpOnly
+    # the page's own POSTs carry the cookie and its origin: the form's check answers
+    field = browser.execute_async_script(
+        "const done = arguments[arguments.length - 1];"
+        "api('/api/runs', {task: 'tasks/peg_in_hole.sk', evaluations: '0'})"
+        ".then(() => 'started', (e) => e.field).then(done);"
+    )
+    assert field == "evaluations"
+    browser.refresh()  # the cookie alone, without the token in the URL
+    wait_for(browser, "document.querySelectorAll('#run-list [data-run]').length === 21")
+
+
+def test_runs_are_grouped_by_folder_and_a_committed_record_opens(
+    browser: Any, records: tuple[str, str]
+) -> None:
+    with_token, _base = records
+    browser.get(with_token + "#/run/docs/results/paper/push/run-3")
+    groups = wait_for(
+        browser,
+        "(() => { const g = [...document.querySelectorAll('#run-list details.run-group')]; "
+        "return g.length && g.map((d) => [d.dataset.folder, d.open, "
+        "[...d.querySelectorAll('[data-run]')].map((a) => a.textContent.split(' ')[0]).sort()]); "
+        "})()",
+    )
+    by_folder = {folder: (is_open, names) for folder, is_open, names in groups}
+    assert set(by_folder) == {
+        "docs/results/paper/peg_in_hole", "docs/results/paper/push", "elsewhere",
+    }  # fmt: skip
+    for folder in ("docs/results/paper/peg_in_hole", "docs/results/paper/push"):
+        assert by_folder[folder][1] == [f"run-{k}" for k in range(10)]
+    assert by_folder["docs/results/paper/push"][0]  # the group of the run shown is open
+    wait_for(browser, "document.querySelector('#recorded')?.textContent === '400 / 400'", 60)
+    note = browser.find_element("css selector", "[data-note=recomputed]").text
+    assert "scenario.json is absent from the record: recomputed from the task file" in note
+
+
+def test_a_record_whose_task_is_gone_shows_its_scenario_absent(
+    browser: Any, records: tuple[str, str]
+) -> None:
+    with_token, _base = records
+    for tab in ("progress", "front"):
+        browser.get(with_token + f"#/run/elsewhere/run-0::{tab}")
+        why = wait_for(browser, "document.querySelector('[data-absent]')?.textContent", 60)
+        assert "scenario.json: absent from the record" in why and "is not found" in why
+        assert "400 evaluations are recorded" in browser.find_element("id", "absent").text
+        assert browser.find_element("id", "run-state").text == "done"

@@ -198,7 +198,7 @@ def test_validate_a_run_whose_task_moved(tiny_run: Path, tmp_path: Path) -> None
     shutil.copytree(tiny_run, run)
     settings = json.loads((run / "run.json").read_text())
     moved = tmp_path / "moved.sk"
-    shutil.copy(settings["task_file"], moved)
+    shutil.copy(tiny_run / settings["task_file"], moved)  # run.json: relative to the run
     settings["task_file"] = str(tmp_path / "gone" / "peg.sk")
     (run / "run.json").write_text(json.dumps(settings))
     r = skilang("validate", str(run), "--worlds", "1", "--top", "1")

@@ -73,6 +73,29 @@ let current = { kind: null, path: null };
 let stream = null;
 let timers = [];
 
+// Runs are grouped by the folder that holds them (a project keeps many `run-0`s apart only by
+// their folders); a group opens when it holds the run shown or a live one, and stays as the
+// operator left it across the refreshes.
+const openGroups = new Map();
+
+function runGroups(list) {
+  const groups = new Map();
+  for (const x of list) {
+    const folder = x.folder ?? x.path.split("/").slice(0, -1).join("/");
+    if (!groups.has(folder)) groups.set(folder, []);
+    groups.get(folder).push(x);
+  }
+  return [...groups.entries()];
+}
+
+function runItem(x) {
+  return h("li", {}, h("a", {
+    href: `#/run/${x.path}`, class: current.kind === "run" && current.path === x.path ? "current" : "",
+    title: x.error ? `${x.path}: ${x.error}` : x.path, "data-run": x.path,
+  }, x.name, " ", h("span", { class: `badge ${x.status.state}` }, x.status.state), " ",
+    h("small", {}, `${x.recorded}/${x.evaluations ?? "?"}`)));
+}
+
 async function refreshLists() {
   try {
     const [t, r] = await Promise.all([api("/api/tasks"), api("/api/runs")]);
@@ -82,11 +105,17 @@ async function refreshLists() {
       title: x.path,
     }, x.path))));
     const rl = $("#run-list");
-    fill(rl, ...r.runs.map((x) => h("li", {}, h("a", {
-      href: `#/run/${x.path}`, class: current.kind === "run" && current.path === x.path ? "current" : "",
-      title: x.path,
-    }, x.name, " ", h("span", { class: `badge ${x.status.state}` }, x.status.state), " ",
-      h("small", {}, `${x.recorded}/${x.evaluations ?? "?"}`)))));
+    const groups = runGroups(r.runs);
+    fill(rl, ...groups.map(([folder, list], k) => {
+      const live = list.some((x) => ["running", "starting"].includes(x.status.state));
+      const here = current.kind === "run" && list.some((x) => x.path === current.path);
+      const open = openGroups.has(folder) ? openGroups.get(folder) : here || live || k === 0;
+      const details = h("details", { class: "run-group", "data-folder": folder, open },
+        h("summary", { title: folder || "(the served folder)" }, folder || ".", " ", h("small", {}, `(${list.length})`)),
+        h("ul", { class: "list" }, list.map(runItem)));
+      details.addEventListener("toggle", () => openGroups.set(folder, details.open));
+      return h("li", {}, details);
+    }));
   } catch (e) {
     toast(`cannot list the folder: ${e.message}`, true);
   }
@@ -290,7 +319,8 @@ async function showRun(path, tab) {
     return;
   }
   const views = { progress: progressView, front: frontView, watch: watchView, export: exportView };
-  const chosen = views[tab] || progressView;
+  // a record whose scenario is absent (and cannot be recomputed) shows why, in every tab
+  const chosen = Object.keys(run.absent || {}).length ? absentView : views[tab] || progressView;
   // A run the console just started has no settings until its learner has compiled the task.
   let shown = null;
   const view = () => {
@@ -318,10 +348,19 @@ function startingView() {
 
 function statusLine() {
   const st = run.status.state;
-  return h("p", {}, h("span", { class: `badge ${st}`, id: "run-state" }, st),
+  return [h("p", {}, h("span", { class: `badge ${st}`, id: "run-state" }, st),
     ` ${run.task || run.settings.task_file} · optimiser ${run.settings.optimizer} · ${run.settings.worlds} worlds × ` +
-    `${run.settings.episode_s} s · seed ${run.settings.seed} · executor ${run.settings.executor}`);
+    `${run.settings.episode_s} s · seed ${run.settings.seed} · executor ${run.settings.executor}`),
+  // what the record lacked and was recomputed (committed records keep no scenario.json)
+  (run.notes || []).map((n) => h("pre", { class: "diag note", "data-note": "recomputed" }, n))];
 }
+
+function absentView() {
+  fill($("#run-body"), statusLine(), h("section", { class: "card", id: "absent" }, h("h3", {}, "Absent from this record"),
+    Object.entries(run.absent).map(([file, why]) => h("pre", { class: "diag warning", "data-absent": file }, why)),
+    h("p", { class: "muted" }, `${run.recorded} evaluations are recorded; they cannot be read without the run's parameters and objectives.`)));
+}
+absentView.update = () => absentView();
 
 function progressView() {
   const body = $("#run-body");
@@ -623,6 +662,11 @@ function exportView() {
 exportView.update = () => {};
 
 // ---- start -------------------------------------------------------------------------------------
+// The token of the printed URL is now in the console's cookie (HttpOnly): off the address bar,
+// so that it is neither in the history nor in a copied link.
+if (new URLSearchParams(location.search).has("token")) {
+  history.replaceState(null, "", location.pathname + location.hash);
+}
 window.addEventListener("hashchange", route);
 route();
 setInterval(refreshLists, 5000);

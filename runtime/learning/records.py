@@ -88,6 +88,9 @@ class RunSettings(BaseModel):
 
     model_config = ConfigDict(extra="forbid", validate_assignment=True)
 
+    # run.json holds it relative to the run directory (a clone or a copy of the tree follows
+    # it; older runs hold an absolute path); read_settings gives it as the path found
+    # (`task_path`), write_settings stores it relative again
     task_file: Annotated[StrictStr, Field(min_length=1)]
     optimizer: StrictStr
     options: dict[StrictStr, OptionValue]
@@ -107,6 +110,9 @@ class RunSettings(BaseModel):
     # the task's content hash when the run started (skilang.frontend.task_hash): a task edited
     # since is refused by validate, export and the console's watch (older runs: None)
     task_hash: Annotated[StrictStr, Field(pattern=r"^sha256:[0-9a-f]{64}$")] | None = None
+    # where the task file was, absolute, when run.json was last written: followed when the
+    # relative path is not (a run directory copied away from its tree; older runs: None)
+    task_file_absolute: StrictStr | None = None
 
     @field_validator("optimizer")
     @classmethod
@@ -134,6 +140,40 @@ class RunSettings(BaseModel):
 
     def to_json(self) -> str:
         return self.model_dump_json(indent=2)
+
+
+def stored_task_file(task_file: str | Path, run_dir: Path) -> str:
+    """`task_file` as run.json stores it: relative to the run directory `run_dir`."""
+    return os.path.relpath(Path(task_file).resolve(), Path(run_dir).resolve())
+
+
+def task_candidates(settings: RunSettings, run_dir: Path) -> list[Path]:
+    """Where run.json's task file may be, most likely first: as stored (a relative path is
+    relative to the run directory), where it was when run.json was written (for a relative
+    one: a run directory copied elsewhere on that machine), then the stored path's trailing
+    parts (longest first) under each folder above the run (nearest first): an absolute path
+    from the machine that made the run (`/home/a/skilang/tasks/x.sk`) is found in a clone
+    elsewhere (`tasks/x.sk` above the run), and so is a relative one after the run moved
+    within the tree. The task's content hash (`task_hash`) still says whether a file found so
+    is the run's task."""
+    stored = Path(settings.task_file)
+    run = Path(os.path.abspath(run_dir))
+    out = [stored if stored.is_absolute() else run / stored]
+    if settings.task_file_absolute is not None and not stored.is_absolute():
+        out.append(Path(settings.task_file_absolute))  # the pair one write_settings made
+    parts = [p for p in stored.parts if p not in ("/", "..", ".")]
+    for k in range(len(parts)):
+        tail = Path(*parts[k:])
+        out.extend(folder / tail for folder in run.parents)
+    return out
+
+
+def task_path(settings: RunSettings, run_dir: Path) -> Path:
+    """run.json's task file, followed as `task_candidates` says: the first that is a file
+    (resolved), else the stored path itself (for the caller's "no longer exists")."""
+    candidates = task_candidates(settings, run_dir)
+    found = next((c for c in candidates if c.is_file()), None)
+    return found.resolve() if found is not None else Path(os.path.normpath(candidates[0]))
 
 
 def settings_error(where: str, exc: ValidationError) -> str:
@@ -304,14 +344,23 @@ class RunDirectory:
         if not isinstance(document, dict):
             raise RunDirectoryError(f"{file}: not a JSON object")
         try:
-            return RunSettings.model_validate(document)
+            settings = RunSettings.model_validate(document)
         except ValidationError as exc:
             raise RunDirectoryError(settings_error(str(file), exc)) from exc
+        # in memory the task file is a path from here: run.json's, followed (`task_path`)
+        settings.task_file = str(task_path(settings, Path(path)))
+        return settings
 
     def write_settings(self, settings: RunSettings) -> None:
-        """run.json, durably and atomically (OSError on failure; the old file is kept)."""
+        """run.json, durably and atomically (OSError on failure; the old file is kept), its
+        task file relative to the run directory (`stored_task_file`) and, as a fallback,
+        absolute."""
         self.path.mkdir(parents=True, exist_ok=True)
-        atomic_write(self.path / SETTINGS, (settings.to_json() + "\n").encode(), durable=True)
+        task = Path(settings.task_file).resolve()
+        stored = settings.model_copy(
+            update={"task_file": stored_task_file(task, self.path), "task_file_absolute": str(task)}
+        )
+        atomic_write(self.path / SETTINGS, (stored.to_json() + "\n").encode(), durable=True)
 
     # ---- evaluations.csv: writing ------------------------------------------------------------
     def _encode(self, rows: list[list[Any]]) -> bytes:
