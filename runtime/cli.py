@@ -117,6 +117,15 @@ def parse_setting(text: str) -> tuple[str, float, str | None]:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    # outputs first (a FIFO would block the writer after the whole episode): light checks,
+    # before GL is probed or MuJoCo loaded
+    try:
+        for option, path in (("--video", args.video), ("--series", args.series)):
+            if path is not None:
+                cli_values.check_output_file(option, path)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     if args.video:
         from skilang.runtime.render import RenderUnavailable, select_gl, video_codec
 
@@ -146,7 +155,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
             from skilang.runtime.learning.cli import policy_parameters
 
             given = {name for name, _, _ in settings}
-            chosen = policy_parameters(args.policy, args.file)
+            chosen = policy_parameters(
+                args.policy, args.file, warn=lambda w: print(f"warning: {w}", file=sys.stderr)
+            )
             settings = [(k, float(v), None) for k, v in chosen.items() if k not in given] + settings
         report = run_task(
             args.file,

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from skilang.diagnostics import printable, shortened
+from skilang.fileio import check_output
 from skilang.schema import LEARN_SETTINGS, OPTIMIZERS, ArgSpec
 
 _INT = re.compile(r"[+-]?[0-9]+")
@@ -157,6 +158,19 @@ def run_dir(text: str) -> Path:
     except OSError as exc:
         raise argparse.ArgumentTypeError(f"{_shown(text)}: {exc.strerror or exc}") from None
     return path
+
+
+def check_output_file(option: str, path: str) -> None:
+    """Refuses (ValueError naming `option` and `path`) an output file that cannot be one: its
+    folder does not exist, or a FIFO, device or directory is where it goes (a FIFO would block
+    the writer for good). Checked before the work that makes its content."""
+    try:
+        check_output(path)
+    except FileNotFoundError:
+        folder = os.path.dirname(path) or "."
+        raise ValueError(f"{option} {path}: the folder {folder} does not exist") from None
+    except OSError as exc:
+        raise ValueError(f"{option} {path}: {exc.strerror or exc}") from None
 
 
 def is_policy_file(text: str) -> bool:

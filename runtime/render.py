@@ -26,6 +26,8 @@ from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from skilang.fileio import error_text, temporary_name
+
 if TYPE_CHECKING:
     import mujoco
 
@@ -201,6 +203,7 @@ class VideoRecorder:
         self._view: mujoco.MjvCamera | None = None
         self._tool_site = -1
         self._writer: Generator[None, Any, None] | None = None
+        self._tmp: Path | None = None  # what ffmpeg writes until `close` renames it
 
     def on_step(self, model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:
         if step % self._every:
@@ -209,8 +212,8 @@ class VideoRecorder:
             self._frame(model, data)
         except RenderError:
             raise
-        except Exception as exc:  # GL and ffmpeg failures of any kind
-            raise RenderError(f"{type(exc).__name__}: {exc}") from exc
+        except Exception as exc:  # GL and ffmpeg failures of any kind (a full disk: EPIPE)
+            raise RenderError(f"{self.path}: not written: {_first_line(exc)}") from exc
 
     def _frame(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         if self._renderer is None:
@@ -245,8 +248,14 @@ class VideoRecorder:
         renderer = mujoco.Renderer(model, height=height, width=width)
         renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         self._renderer, self._view = renderer, view
+        # ffmpeg writes a temporary file beside the video (the same suffix: it picks the
+        # container by it), renamed over `path` once finished: no part of a video is left
+        try:
+            self._tmp = temporary_name(Path(self.path))
+        except OSError as exc:
+            raise RenderError(error_text(exc)) from exc
         self._writer = imageio_ffmpeg.write_frames(
-            self.path,
+            str(self._tmp),
             self.size,
             fps=self.fps,
             codec=self.codec.encoder,
@@ -257,26 +266,44 @@ class VideoRecorder:
         self._writer.send(None)  # starts ffmpeg
 
     def close(self) -> int:
-        """Finishes the file; returns the number of frames written."""
+        """Finishes the file; returns the number of frames written. Raises RenderError naming
+        the file when ffmpeg or the rename fails (the unfinished file is removed)."""
         self._release()
         if self._writer is not None:
             writer, self._writer = self._writer, None
             try:
                 writer.close()  # waits for ffmpeg to finish the file
+                assert self._tmp is not None
+                os.replace(self._tmp, self.path)
             except Exception as exc:
-                raise RenderError(f"ffmpeg: {exc}") from exc
+                self._remove_tmp()
+                raise RenderError(f"{self.path}: not written: ffmpeg: {_first_line(exc)}") from exc
+            self._tmp = None
         return self.frames
 
     def abort(self) -> None:
-        """Stops recording and removes the unfinished file."""
+        """Stops recording and removes the unfinished file (`path` is left as it was)."""
         self._release()
         if self._writer is not None:
             writer, self._writer = self._writer, None
             with contextlib.suppress(Exception):  # the file is removed either way
                 writer.close()
-            Path(self.path).unlink(missing_ok=True)
+        self._remove_tmp()
+
+    def _remove_tmp(self) -> None:
+        if self._tmp is not None:
+            with contextlib.suppress(OSError):
+                self._tmp.unlink()
+            self._tmp = None
 
     def _release(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _first_line(exc: BaseException) -> str:
+    """`Type: the first line of its message` (imageio's errors append ffmpeg's whole command
+    and output)."""
+    lines = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__

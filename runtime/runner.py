@@ -11,7 +11,7 @@ from skilang.runtime.episode import EpisodeResult, run_episode
 from skilang.runtime.render import RenderError
 from skilang.runtime.scene import build_scene, place_start
 from skilang.runtime.trace import contact_peaks
-from skilang.runtime.watch_series import Watch, watched_episode
+from skilang.runtime.watch_series import Watch, WatchError, watched_episode
 from skilang.runtime.world import (
     StartSet,
     WorldError,
@@ -193,6 +193,8 @@ def run_task(
             raise RunError(
                 f"offscreen rendering failed ({exc}); see docs/runtime.md#rendering"
             ) from exc
+        except WatchError as exc:  # an output of the recording that could not be written
+            raise RunError(str(exc)) from exc
         except WorldError as exc:  # a randomised value the robot cannot start from
             rows.append(_unrun(i, "invalid", str(exc), world))
         except Exception as exc:  # a failing episode is recorded, as learning records it

@@ -29,17 +29,18 @@ import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import py_trees
+from skilang.runtime.cli_values import check_output_file
 from skilang.runtime.episode import ControllerFactory, EpisodeResult, Rates, run_episode
 from skilang.runtime.render import DEFAULT_SIZE, VideoRecorder, video_codec
 from skilang.runtime.world import WorldInstance
 
 from skilang.bt.skill_behaviour import SkillBehaviour
 from skilang.bt.spec import TreeSpec
+from skilang.fileio import atomic_write, error_text
 from skilang.model import TaskModel
 
 Status = py_trees.common.Status
@@ -189,16 +190,21 @@ class Watch:
     series: str | None = None
 
     def check(self) -> None:
-        """Refuses, before anything is simulated, a video extension without a codec or an
-        output file in a folder that does not exist.
+        """Refuses, before anything is simulated, a video extension without a codec, or an
+        output that cannot be one: in a folder that does not exist, or a FIFO, device or
+        directory where the file goes (a FIFO would block the writer for good).
 
         Raises:
             ValueError: naming the option and the path."""
         if self.video is not None:
             video_codec(self.video)
         for option, path in (("--video", self.video), ("--series", self.series)):
-            if path is not None and not Path(path).resolve().parent.is_dir():
-                raise ValueError(f"{option} {path}: the folder {Path(path).parent} does not exist")
+            if path is not None:
+                check_output_file(option, path)
+
+
+class WatchError(RuntimeError):
+    """A recording of world 0 that could not be written (the message names the file)."""
 
 
 def watched_episode(
@@ -217,7 +223,8 @@ def watched_episode(
     whose frame count is 0). An episode that raises leaves no video file.
 
     Raises:
-        render.RenderError: rendering or encoding failed (the unfinished file is removed)."""
+        render.RenderError: rendering or encoding failed (the unfinished file is removed).
+        WatchError: the series could not be written (the file is as it was)."""
     recorder = None
     if watch.video is not None:
         recorder = VideoRecorder(watch.video, watch.camera, watch.size, control_dt=rates.control_dt)
@@ -252,6 +259,9 @@ def watched_episode(
         }
     if steps is not None and watch.series is not None:
         document = episode_series(result, steps, rates.control_dt, world, parameters)
-        Path(watch.series).write_text(json.dumps(document, allow_nan=False) + "\n")
+        try:  # all at once: a full disk leaves no part of a series behind
+            atomic_write(watch.series, (json.dumps(document, allow_nan=False) + "\n").encode())
+        except OSError as exc:
+            raise WatchError(f"--series {error_text(exc)}") from exc
         written["files"]["series"] = watch.series
     return result, written

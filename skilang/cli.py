@@ -322,9 +322,13 @@ def _cmd_compile(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("build") / result.task.name
     try:
         written = write_outputs(result, out)
-    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path
-        reason = getattr(exc, "strerror", None) or str(exc)
-        print(f"error: cannot write the outputs to {str(out)!r}: {reason}", file=sys.stderr)
+    except OSError as exc:  # all or none: a failure leaves no artefact changed
+        from skilang.fileio import error_text
+
+        print(f"error: {error_text(exc)} (nothing written to {out}/)", file=sys.stderr)
+        return 1
+    except ValueError as exc:  # a NUL byte in the path
+        print(f"error: cannot write the outputs to {str(out)!r}: {exc}", file=sys.stderr)
         return 1
     if args.format == "json":
         print(

@@ -6,6 +6,7 @@ ends only read the task model; `write_outputs` writes every artefact determinist
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -147,13 +148,17 @@ def _warn_missing_implementations(task: TaskModel, plan: Plan, bag: DiagnosticBa
 
 
 def write_outputs(result: CompileResult, out: Path) -> list[Path]:
-    """Writes the artefacts of a successful compilation; returns the paths written."""
+    """Writes the artefacts of a successful compilation into `out` (created if need be), all
+    or none (skilang.fileio.atomic_write_many: each to a temporary file beside it, renamed
+    once every one is written); returns the paths written. Raises OSError naming the file it
+    failed on (a FIFO or a directory where an artefact goes is refused before anything is
+    written); a folder this call created is removed again then."""
     from skilang.bt.btcpp import to_btcpp_xml
     from skilang.bt.text import render_text
+    from skilang.fileio import atomic_write_many
 
     assert result.pddl is not None and result.plan is not None
     assert result.tree is not None and result.scenario is not None
-    out.mkdir(parents=True, exist_ok=True)
     contents = {
         "domain.pddl": result.pddl.domain,
         "problem.pddl": result.pddl.problem,
@@ -162,9 +167,32 @@ def write_outputs(result: CompileResult, out: Path) -> list[Path]:
         "bt.txt": render_text(result.tree),
         "scenario.json": result.scenario.model_dump_json(indent=2) + "\n",
     }
-    written = []
-    for name in OUTPUT_FILES:
-        path = out / name
-        path.write_text(contents[name], encoding="utf-8")
-        written.append(path)
-    return written
+    made = _missing_folders(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        if exc.filename is None:
+            exc.filename = str(out)
+        raise
+    try:
+        return atomic_write_many(
+            {out / name: contents[name].encode("utf-8") for name in OUTPUT_FILES}
+        )
+    except BaseException:
+        for folder in made:  # deepest first; one that is not empty stays
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+        raise
+
+
+def _missing_folders(path: Path) -> list[Path]:
+    """The folders of `path` (itself included) that do not exist yet, deepest first."""
+    missing: list[Path] = []
+    for folder in (path, *path.parents):
+        try:
+            if folder.exists():
+                break
+        except OSError:
+            break
+        missing.append(folder)
+    return missing

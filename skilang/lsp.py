@@ -28,7 +28,6 @@ from __future__ import annotations
 import asyncio
 import ctypes
 import gc
-import json
 import logging
 import queue
 import re
@@ -50,6 +49,8 @@ from skilang import ast
 from skilang.check.learn import REQUIRABLE
 from skilang.diagnostics import Diagnostic
 from skilang.frontend import CheckResult, check_file
+from skilang.jsonio import MAX_DEPTH as JSON_MAX_DEPTH
+from skilang.jsonio import JSONInputError, loads_bounded
 from skilang.loader import SourceError, display_path, module_roots, resolve_use
 from skilang.parser import keywords
 from skilang.schema import LEARN_SETTINGS, OPTIMIZERS, REWARD_TERMS
@@ -482,6 +483,9 @@ SERVER_NOT_INITIALIZED = lsp.ErrorCodes.ServerNotInitialized.value
 
 #: The largest message body accepted (bytes): a document of 100k objects is ~5 MB of JSON.
 MAX_BODY = 64 * 1024 * 1024
+#: The deepest nesting of arrays and objects in a message (LSP's own nest about 8 levels):
+#: Python's decoder recurses per level, and a 6 KB `[[[...]]]` would otherwise end the server.
+MAX_DEPTH = JSON_MAX_DEPTH
 #: A header block longer than this is no header (bytes).
 _MAX_HEADER = 8 * 1024
 #: Longer header lines are not looked for inside a body whose length is wrong (bytes).
@@ -861,8 +865,8 @@ class SkilangServer(LanguageServer):
     def dispatch(self, body: bytes) -> None:
         """Validates one message and hands it to pygls; a bad one gets its error response."""
         try:
-            data = json.loads(body)
-        except (ValueError, UnicodeDecodeError) as exc:
+            data = loads_bounded(body, max_depth=MAX_DEPTH, max_bytes=MAX_BODY, what="the message")
+        except JSONInputError as exc:  # not JSON, not UTF-8, nested deeper than MAX_DEPTH
             self.send_error(None, PARSE_ERROR, f"Parse error: {exc}")
             return
         if not isinstance(data, dict):

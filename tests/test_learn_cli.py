@@ -225,3 +225,52 @@ def test_run_policy_end_to_end(tmp_path: Path) -> None:
         r = skilang("run", TASK, "--policy", spec)
         assert r.returncode in (1, 2), r.stderr
         assert "error" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_options_the_chosen_optimiser_does_not_take_are_refused(tmp_path: Path) -> None:
+    """`--options` of another back end used to be stored in run.json and ignored: now an
+    error listing the keys the chosen one takes, before anything is written."""
+    peg = str(Path(__file__).resolve().parent.parent / "tasks" / "peg_in_hole.sk")
+    out = tmp_path / "run"
+    for optimizer, options, accepted in [
+        ("random", "sampler=nsga2", "initial_samples"),
+        ("optuna", "initial_samples=3,candidates=100", "initial_samples, sampler"),
+        ("gp", "model=random_forest", "acquisition, candidates, initial_samples"),
+    ]:
+        r = skilang("learn", peg, "--optimizer", optimizer, "--options", options,
+                    "--out", str(out), "--quiet")  # fmt: skip
+        assert r.returncode == 1 and "Traceback" not in r.stderr
+        key = options.split(",")[-1].split("=")[0]
+        assert r.stderr.strip().splitlines()[-1] == (
+            f"error: --options {key}: not an option of the {optimizer} optimiser "
+            f"(its options: {accepted})"
+        )
+        assert not out.exists()
+    r = skilang("learn", "--resume", str(tmp_path), "--options", "initial_samples=3")
+    assert r.returncode == 1 and "drop --optimizer and --options" in r.stderr
+
+
+def test_the_learn_blocks_options_of_an_overridden_optimiser_are_not_stored(
+    tmp_path: Path,
+) -> None:
+    """A task whose learn block picks optuna with a sampler, learned with --optimizer random:
+    the sampler is dropped with a warning, not stored in run.json."""
+    from helpers import peg_without_requirement
+
+    task = peg_without_requirement(tmp_path)
+    text = task.read_text()
+    assert "optimizer default { initial_samples 60 }" in text
+    block = "optimizer optuna { sampler nsga2, initial_samples 60 }"
+    task.write_text(text.replace("optimizer default { initial_samples 60 }", block))
+    out = tmp_path / "run"
+    r = skilang(
+        "learn", str(task), "--optimizer", "random", "--evaluations", "1", "--worlds", "1",
+        "--episode", "0.05", "--workers", "1", "--out", str(out), "--quiet",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert (
+        "warning: the learn block's option sampler of its own optimiser: not used by random "
+        "(--optimizer)"
+    ) in r.stderr.splitlines()
+    settings = json.loads((out / "run.json").read_text())
+    assert settings["optimizer"] == "random" and settings["options"] == {"initial_samples": 60}

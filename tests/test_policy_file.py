@@ -368,3 +368,35 @@ def test_export_a_real_run_and_run_it(tmp_path: Path) -> None:
     report = json.loads((tmp_path / "reports" / "evaluation-policy-policy-known.json").read_text())
     (entry,) = report["sets"]
     assert entry["params"] == front[0]["params"] and entry["source"]["policy_file"] == str(policy)
+
+
+def test_run_policy_dir_k_checks_the_task_hash_as_a_policy_file_does(tmp_path: Path) -> None:
+    """`run --policy DIR#K` used to run an edited task without a word: the task's content
+    hash must be the one run.json recorded when the run learned (a run made before it was
+    recorded runs with a warning)."""
+    run = _fake_run(tmp_path)  # its run.json has no task_hash: an older run
+    task = tmp_path / "peg.sk"
+    argv = ["run", str(task), "--policy", f"{run}#0", "--episode", "0.05"]
+    r = skilang(*argv)
+    assert r.returncode == 0, r.stderr
+    assert (
+        f"warning: {run / 'run.json'} records no task hash (a run made before skilang recorded "
+        f"one): cannot check that {task} is the task it learned on"
+    ) in r.stderr.splitlines()
+    settings = json.loads((run / "run.json").read_text())
+    recorded = task_hash(check_file(str(task)))
+    (run / "run.json").write_text(json.dumps({**settings, "task_hash": recorded}))
+    r = skilang(*argv)
+    assert r.returncode == 0 and "warning" not in r.stderr, r.stderr
+    with task.open("a") as f:
+        f.write("// edited\n")
+    r = skilang(*argv)
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    (line,) = r.stderr.strip().splitlines()  # refused before anything ran
+    have = task_hash(check_file(str(task)))
+    assert line == (
+        f"error: --policy '{run}#0': {task} changed since the run learned on it (content hash "
+        f"{have}; {run / 'run.json'} records {recorded}): its solutions were learned on another "
+        f"task; run the version it learned on, or learn again (to try the values on this "
+        f"version anyway, give them with --set: skilang pareto {run} lists them)"
+    )

@@ -176,8 +176,12 @@ def _full_disk(monkeypatch: pytest.MonkeyPatch, name: str, after: Callable[[], b
     real = os.write
 
     def write(fd: int, data: Any) -> int:
-        target = os.readlink(f"/proc/self/fd/{fd}")
-        if Path(target).name in (name, name + ".tmp") and after():
+        target = Path(os.readlink(f"/proc/self/fd/{fd}")).name
+        # the file itself, or the temporary file its new content goes to (.NAME.XXXX.tmp)
+        if (
+            re.fullmatch(rf"{re.escape(name)}|\.{re.escape(name)}\.[0-9a-f]+\.tmp", target)
+            and after()
+        ):
             if len(data) > 1:
                 real(fd, bytes(data)[: len(data) // 2])
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
@@ -350,6 +354,30 @@ def test_rows_lost_from_the_file_are_not_silently_rerun(space: SearchSpace, tmp_
     (tmp_path / "evaluations.csv").unlink()
     with pytest.raises(LearnError, match=r"evaluations.csv is missing, but .*records 3"):
         learn(resume=tmp_path)
+
+
+def test_a_refused_resume_leaves_a_torn_last_row_as_it_was(
+    space: SearchSpace, tmp_path: Path
+) -> None:
+    """docs/learning.md: refused damage leaves the file unchanged. The torn last row used to be
+    cut before the refusal; now it is cut only once the resume goes ahead."""
+    run = _directory(tmp_path, space, 3)
+    row = run._encode([run.row(_evaluation(3), 0.0)])
+    with run.evaluations_path.open("ab") as f:
+        f.write(row[: len(row) // 2])  # what a kill mid-write leaves
+    (tmp_path / "run.json").write_text(json.dumps(_settings(recorded=4)))
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    with pytest.raises(LearnError, match=r"evaluations.csv holds 3, but .*run.json records 4"):
+        learn(resume=tmp_path)
+    after = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.name != "run.lock"}
+    assert after == before  # the torn row, run.json: byte for byte
+
+
+def test_the_lock_is_taken_only_on_a_run_directory(tmp_path: Path) -> None:
+    (tmp_path / "run.json").write_text("[[[")
+    with pytest.raises(LearnError, match=r"run.json:1:4: Expecting value"):
+        learn(resume=tmp_path)
+    assert sorted(os.listdir(tmp_path)) == ["run.json"]
 
 
 # ---- one writer ------------------------------------------------------------------------------

@@ -31,6 +31,8 @@ from skilang.runtime.world import StartSet, start_names
 
 from skilang.compiler import CompileResult
 from skilang.diagnostics import printable
+from skilang.fileio import atomic_write
+from skilang.jsonio import JSONInputError, loads_bounded, read_bounded
 
 
 @dataclass(frozen=True)
@@ -130,19 +132,12 @@ def read_summary(folder: Path) -> dict[str, Any]:
             raise SummaryError(
                 f"{where}: no such file (is {printable(str(folder))} a finished learning run?)"
             )
-        if not path.is_file():
-            raise SummaryError(f"{where}: not a regular file")
-        if path.stat().st_size > _SUMMARY_MAX_BYTES:
-            raise SummaryError(f"{where}: larger than {_SUMMARY_MAX_BYTES >> 20} MiB")
-        text = path.read_bytes().decode("utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SummaryError(f"{where}: cannot be read ({exc})") from None
-    if not text.strip():
-        raise SummaryError(f"{where}: empty file")
-    try:
-        data = json.loads(text)
-    except ValueError as exc:
-        raise SummaryError(f"{where}: not JSON ({exc})") from None
+        raw = read_bounded(path, max_bytes=_SUMMARY_MAX_BYTES, what=where)
+        if not raw.strip():
+            raise SummaryError(f"{where}: empty file")
+        data = loads_bounded(raw, max_bytes=_SUMMARY_MAX_BYTES, what=where)
+    except JSONInputError as exc:  # too large, too deep, not UTF-8, not JSON: one line
+        raise SummaryError(str(exc)) from None
     try:
         summary = _Summary.model_validate(data)
     except ValidationError as exc:
@@ -335,7 +330,5 @@ def write_report(report: dict[str, Any], folder: Path, what: str) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     safe = "".join(c if c.isalnum() or c in "-_" else "-" for c in what)
     path = folder / f"evaluation-{safe}-{report['starts']}.json"
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(report, indent=2, default=float))
-    tmp.replace(path)
+    atomic_write(path, json.dumps(report, indent=2, default=float).encode("utf-8"))
     return path

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -126,7 +127,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         # with the reason (an OptimizerError names its log), never a fallback
         if display is not None:
             display.stop()
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {_reason(exc)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         if display is not None:
@@ -231,6 +232,13 @@ def _shown(value: Any) -> str:
     return value if isinstance(value, str) else f"{value:.4g}"
 
 
+def _reason(exc: BaseException) -> str:
+    """An error's one line: an OSError as `FILE: reason` (skilang.fileio.error_text)."""
+    from skilang.fileio import error_text
+
+    return error_text(exc) if isinstance(exc, OSError) else str(exc)
+
+
 def _cmd_pareto(args: argparse.Namespace) -> int:
     from skilang.runtime.learning.assessment import SummaryError, read_summary
     from skilang.runtime.learning.validation import front_validations
@@ -258,12 +266,17 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
     return 0
 
 
-def policy_parameters(spec: str, task_file: str | None = None) -> dict[str, Any]:
+def policy_parameters(
+    spec: str, task_file: str | None = None, warn: Callable[[str], None] | None = None
+) -> dict[str, Any]:
     """`DIR#K` -> the parameters (SI) of Pareto solution K of the run in DIR; a policy file
     -> its parameters, checked against the task `task_file` (policy_file.check_policy).
+    With `task_file`, DIR#K is checked as a policy file is: the task's content hash must be
+    the one the run's run.json recorded when it learned (policy_file.changed_task); a run made
+    before run.json recorded it is run with a warning (`warn`) that it cannot be checked.
     Raises ValueError with one line naming the file for a bad spec, a K out of range, a
-    missing, empty or malformed summary.json, or a policy that does not fit the task
-    (`skilang run --policy`)."""
+    missing, empty or malformed summary.json or run.json, a task edited since the run, or a
+    policy that does not fit the task (`skilang run --policy`)."""
     from skilang.runtime.learning.assessment import policy_sets
 
     if spec.endswith("#all"):
@@ -277,7 +290,44 @@ def policy_parameters(spec: str, task_file: str | None = None) -> dict[str, Any]
         if not compiled.ok:
             return {}  # the run compiles the task again and refuses it with its diagnostics
         return dict(policy_sets(spec, compiled)[0].params)
-    return dict(policy_sets(spec)[0].params)
+    params = dict(policy_sets(spec)[0].params)
+    if task_file is not None:
+        _check_run_task(spec, task_file, warn)
+    return params
+
+
+def _check_run_task(spec: str, task_file: str, warn: Callable[[str], None] | None) -> None:
+    """Refuses (ValueError) to run a solution of the run `spec` names (DIR#K) on `task_file`
+    when that task changed since the run learned on it; a run without a recorded hash gets a
+    warning. A task that does not check is left to the run, which reports its diagnostics."""
+    from skilang.runtime.learning.policy_file import changed_task
+    from skilang.runtime.learning.records import SETTINGS, RunDirectory
+
+    from skilang.diagnostics import printable
+    from skilang.frontend import check_file
+
+    folder = Path(spec.rpartition("#")[0])
+    settings = RunDirectory.read_settings(folder)  # RunDirectoryError: a ValueError
+    shown, where = printable(task_file), printable(str(folder / SETTINGS))
+    check = check_file(task_file)
+    if any(d.severity == "error" for d in check.diagnostics):
+        return
+    if settings.task_hash is None:
+        if warn is not None:
+            warn(
+                f"{where} records no task hash (a run made before skilang recorded one): "
+                f"cannot check that {shown} is the task it learned on"
+            )
+        return
+    have = changed_task(settings.task_hash, check)
+    if have is not None:
+        raise ValueError(
+            f"--policy {printable(spec)!r}: {shown} changed since the run learned on it "
+            f"(content hash {have}; {where} records {settings.task_hash}): its solutions "
+            "were learned on another task; run the version it learned on, or learn again "
+            f"(to try the values on this version anyway, give them with --set: skilang pareto "
+            f"{printable(str(folder))} lists them)"
+        )
 
 
 def register_evaluate(sub: argparse._SubParsersAction) -> None:
@@ -385,7 +435,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         )
         path = write_report(report, folder, what)
     except (OSError, ValueError, KeyError, RuntimeError, RunError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {_reason(exc)}", file=sys.stderr)
         return 1
     if args.json:
         print(json.dumps({"file": str(path), **report}, indent=2, default=float))
@@ -481,7 +531,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         )
         path = write_validation(args.dir, report)
     except (ValidateError, ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {_reason(exc)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("interrupted: no validation written", file=sys.stderr)

@@ -41,7 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_export(args: argparse.Namespace) -> int:
     from skilang.runtime.learning.policy_file import export_solution, write_policy
-    from skilang.runtime.learning.records import atomic_write
+
+    from skilang.fileio import atomic_write, check_output, error_text
 
     folder, sep, which = args.solution.rpartition("#")
     if not sep or not folder or not re.fullmatch(r"[0-9]{1,18}|chosen", which):
@@ -52,11 +53,18 @@ def _cmd_export(args: argparse.Namespace) -> int:
         )
         return 1
     for option, path in (("--out", args.out), ("--xml", args.xml)):
-        if path is not None and (not path or "\0" in path or Path(path).is_dir()):
+        if path is None:
+            continue
+        if not path or "\0" in path or Path(path).is_dir():
             print(f"error: {option} {printable(path)!r}: expected a file to write", file=sys.stderr)
             return 1
+        try:  # a FIFO or device there, a missing folder: refused before the run is read
+            check_output(path)
+        except OSError as exc:
+            reason = exc.strerror or str(exc)
+            print(f"error: {option} {printable(path)}: cannot write: {reason}", file=sys.stderr)
+            return 1
     written: list[str] = []
-    target = ""
     try:
         exported = export_solution(Path(folder), which, args.task)
         for warning in exported.warnings:
@@ -64,19 +72,16 @@ def _cmd_export(args: argparse.Namespace) -> int:
         # both are made before either is written: a refused tree leaves no policy behind
         xml = exported.xml() if args.xml is not None else None
         if args.out is not None:
-            target = args.out
             write_policy(args.out, exported.document)
             written.append(f"the policy to {printable(args.out)}")
         if xml is not None:
-            target = args.xml
             atomic_write(Path(args.xml), xml.encode("utf-8"))
             written.append(f"the BT.CPP XML to {printable(args.xml)}")
     except ValueError as exc:  # also BtcppExportError, PolicyError, RunDirectoryError, ...
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    except OSError as exc:
-        reason = exc.strerror or str(exc)
-        print(f"error: {printable(target)}: cannot write: {reason}", file=sys.stderr)
+    except OSError as exc:  # atomic: the file named is as it was
+        print(f"error: {printable(error_text(exc))} (not written)", file=sys.stderr)
         return 1
     document = exported.document
     if not written:

@@ -19,6 +19,7 @@ and nothing completed is lost or repeated.
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -37,6 +38,7 @@ from skilang.runtime.learning.optimizers.base import Optimizer, Suggestion
 from skilang.runtime.learning.plots import write_plots
 from skilang.runtime.learning.records import (
     EVALUATIONS,
+    LOCK,
     SETTINGS,
     RunDirectory,
     RunDirectoryError,
@@ -57,9 +59,11 @@ from skilang.runtime.learning.summary import (
 )
 from skilang.runtime.runner import RunError, check_runnable
 
-from skilang.compiler import CompileResult, compile_file, write_outputs
+from skilang.compiler import OUTPUT_FILES, CompileResult, compile_file, write_outputs
+from skilang.fileio import error_text
 from skilang.frontend import task_hash
 from skilang.scenario import Scenario
+from skilang.schema import OPTIMIZERS, ArgSpec
 
 
 class LearnError(Exception):
@@ -113,6 +117,95 @@ def default_run_dir(task_name: str) -> Path:
     return Path("runs") / f"{task_name}-{stamp}"
 
 
+@dataclass
+class _Attempt:
+    """What a run that is starting has made so far: a new run's folders and files are removed
+    again when it stops before its run.json is written (then it never became a run)."""
+
+    path: Path
+    new: bool
+    #: folders this call created, deepest first
+    folders: list[Path] = field(default_factory=list)
+    #: names in the folder before this call (never removed)
+    before: frozenset[str] = frozenset()
+    #: run.json written: the folder is a run from here on
+    accepted: bool = False
+
+    def clean_up(self) -> None:
+        """A new run that did not start leaves nothing behind: the files it wrote (the
+        compiled artefacts, workers.log, the lock), its empty optimizer/ and the folders it
+        created. What was there before is kept."""
+        if not self.new or self.accepted:
+            return
+        for name in (*OUTPUT_FILES, "workers.log"):
+            if name not in self.before:
+                with contextlib.suppress(OSError):
+                    (self.path / name).unlink()
+        for folder in ([] if "optimizer" in self.before else [self.path / "optimizer"]) + [
+            *self.folders
+        ]:
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # only an empty one
+
+
+def _listing(path: Path) -> frozenset[str]:
+    try:
+        return frozenset(os.listdir(path))
+    except OSError:
+        return frozenset()
+
+
+def _missing_folders(path: Path) -> list[Path]:
+    """The folders of `path` (itself included) that do not exist yet, deepest first."""
+    missing: list[Path] = []
+    for folder in (path, *path.parents):
+        if folder.exists():
+            break
+        missing.append(folder)
+    return missing
+
+
+def _holds_run(path: Path) -> bool:
+    return (path / EVALUATIONS).exists() or (path / SETTINGS).exists()
+
+
+def accepted_options(name: str) -> dict[str, ArgSpec]:
+    """The options back end `name` (or `default`) takes, by key: its own, as
+    skilang.schema.OPTIMIZERS declares them (each back end's one declaration, which the
+    compiler checks a learn block against too), and the `initial_samples` of the prior design
+    every back end shares. LearnError for an unknown back end."""
+    try:
+        return {**OPTIMIZERS["default"].args, **OPTIMIZERS[resolve(name)].args}
+    except KeyError:
+        known = ", ".join(n for n in OPTIMIZERS if n != "default")
+        raise LearnError(f"unknown optimiser '{name}' (one of {known})") from None
+
+
+def run_options(
+    name: str, block: dict[str, Any], given: dict[str, Any] | None, overridden: bool
+) -> dict[str, Any]:
+    """The options a new run of back end `name` stores: the learn block's (`block`, those the
+    back end takes: an option of the block's own optimiser means nothing to another that
+    `--optimizer` picked instead, and is dropped with a warning) with the command line's
+    (`given`) over them. Raises LearnError for a given option the back end does not take,
+    listing the ones it does (`accepted_options`)."""
+    accepted = accepted_options(name)
+    listed = ", ".join(sorted(accepted)) or "none"
+    for key in given or {}:
+        if key not in accepted:
+            raise LearnError(
+                f"--options {key}: not an option of the {name} optimiser (its options: {listed})"
+            )
+    dropped = sorted(set(block) - set(accepted))
+    if dropped and overridden:
+        print(
+            f"warning: the learn block's option{'s' if len(dropped) > 1 else ''} "
+            f"{', '.join(dropped)} of its own optimiser: not used by {name} (--optimizer)",
+            file=sys.stderr,
+        )
+    return {**{k: v for k, v in block.items() if k in accepted}, **(given or {})}
+
+
 def learn(
     task_file: str | None = None,
     *,
@@ -133,17 +226,30 @@ def learn(
     """Runs (or resumes) a learning run; returns its directory, evaluations and summary.
 
     Values not given come from the task's learn block (a resumed run: from its run.json;
-    `evaluations` may raise a resumed run's budget). `options` override the optimiser's.
-    `executor` "local" (default) or "ray" with the cluster's `address` (runtime/learning/
-    executor.py); a resumed run keeps its own unless told otherwise."""
+    `evaluations` may raise a resumed run's budget). `options` override the optimiser's; each
+    must be one the back end takes. `executor` "local" (default) or "ray" with the cluster's
+    `address` (runtime/learning/executor.py); a resumed run keeps its own unless told
+    otherwise.
+
+    Nothing is written before the input is accepted: a resumed folder must hold a readable
+    run.json before its lock is taken, and a new run that stops before its run.json is
+    written (a task that does not run, a full disk) removes what it had made."""
     lock: RunLock | None = None
+    attempt: _Attempt | None = None
     try:
         if resume is not None:
+            if optimizer is not None or options:
+                raise LearnError(
+                    "--resume continues the run with the optimiser and options its run.json "
+                    "records: drop --optimizer and --options"
+                )
             run_path = Path(resume)
             if not run_path.is_dir():
                 raise LearnError(f"{run_path}: not a learning run directory (no such directory)")
-            lock = RunLock.acquire(run_path)  # before reading: the records must not move under us
-            settings = RunDirectory.read_settings(run_path)
+            RunDirectory.read_settings(run_path)  # a folder that is no run gets no lock file
+            lock = RunLock.acquire(run_path)
+            settings = RunDirectory.read_settings(run_path)  # again: it must not move under us
+            attempt = _Attempt(run_path, new=False)
             if evaluations is not None:
                 settings.evaluations = evaluations
             if executor is not None and executor != settings.executor:
@@ -158,13 +264,14 @@ def learn(
             assert compiled.scenario is not None
             spec = compiled.scenario
             budget = spec.budget
-            options = {**spec.optimizer.options, **(options or {})}
-            name = optimizer or spec.optimizer.name
+            name = resolve(optimizer or spec.optimizer.name)
+            overridden = optimizer is not None and name != resolve(spec.optimizer.name)
+            chosen = run_options(name, dict(spec.optimizer.options), options, overridden)
             try:
                 settings = RunSettings(
                     task_file=str(Path(task_file).resolve()),
-                    optimizer=resolve(name),
-                    options=options,
+                    optimizer=name,
+                    options=chosen,
                     seed=budget.seed if seed is None else seed,
                     evaluations=budget.evaluations if evaluations is None else evaluations,
                     worlds=budget.worlds if worlds is None else worlds,
@@ -179,36 +286,52 @@ def learn(
             except ValidationError as exc:
                 raise LearnError(settings_error("the run's settings", exc)) from exc
             run_path = Path(out) if out is not None else default_run_dir(spec.task_name)
+            if _holds_run(run_path):  # a run: its lock may be taken, to say that it is busy
+                lock = RunLock.acquire(run_path)
+                raise LearnError(f"{run_path} already holds a run: use --resume {run_path}")
+            attempt = _Attempt(
+                run_path, new=True, folders=_missing_folders(run_path), before=_listing(run_path)
+            )
             try:
                 run_path.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
-                raise LearnError(f"{run_path}: cannot create the run directory: {exc}") from exc
+                raise LearnError(
+                    f"{run_path}: cannot create the run directory: {exc.strerror or exc}"
+                ) from exc
             lock = RunLock.acquire(run_path)
-            if (run_path / EVALUATIONS).exists() or (run_path / SETTINGS).exists():
+            if _holds_run(run_path):  # a learner that started there meanwhile
+                attempt.before = _listing(run_path)
                 raise LearnError(f"{run_path} already holds a run: use --resume {run_path}")
         return _start(
-            compiled, settings, run_path, resume is not None, workers, on_progress, plots_every
+            compiled, settings, attempt, resume is not None, workers, on_progress, plots_every
         )
     except (RunDirectoryError, ValidationError) as exc:
         message = exc if isinstance(exc, RunDirectoryError) else settings_error(SETTINGS, exc)
         raise LearnError(str(message)) from exc
     finally:
+        # a new run that did not become one leaves nothing behind (its lock file included)
+        undone = attempt if attempt is not None and attempt.new and not attempt.accepted else None
         if lock is not None:
-            lock.release()
+            lock.release(remove=undone is not None and LOCK not in undone.before)
+        if undone is not None:
+            undone.clean_up()
 
 
 def _start(
     compiled: CompileResult,
     settings: RunSettings,
-    run_path: Path,
+    attempt: _Attempt,
     resumed: bool,
     workers: int | None,
     on_progress: Callable[[Progress], None] | None,
     plots_every: int,
 ) -> LearnResult:
-    """The run in `run_path` (locked by the caller) from its settings and records."""
+    """The run in `attempt.path` (locked by the caller) from its settings and records. Every
+    check comes before the first write: a refused resume leaves the directory byte for byte
+    as it was (a torn last row is cut only once the run goes ahead)."""
     assert compiled.scenario is not None and compiled.task is not None
     assert compiled.tree is not None
+    run_path = attempt.path
     scenario: Scenario = compiled.scenario
     space = SearchSpace(scenario.parameters)
     names = [o.name for o in scenario.objectives]
@@ -221,9 +344,7 @@ def _start(
         worlds=settings.worlds,
         horizon_s=settings.episode_s,
     )
-    previous, warning = run.recover()
-    if warning is not None:
-        print(f"warning: {warning}", file=sys.stderr)
+    previous, torn = run.inspect()
     if len(previous) < settings.recorded:
         where = run.evaluations_path
         found = f"holds {len(previous)}" if where.exists() else "is missing"
@@ -241,15 +362,9 @@ def _start(
         )
     except (RuntimeError, ValueError) as exc:  # Ray missing or unreachable, unknown kind
         raise LearnError(str(exc)) from exc
+    opt: Optimizer | None = None
     try:
         settings.workers = pool.workers
-        settings.recorded = len(previous)
-        try:
-            run.write_settings(settings)
-            if not resumed:
-                write_outputs(compiled, run_path)
-        except OSError as exc:
-            raise LearnError(f"{run_path}: cannot write the run's files: {exc}") from exc
         try:
             opt = make_optimizer(
                 settings.optimizer,
@@ -266,7 +381,24 @@ def _start(
             raise LearnError(
                 f"{prefix}the {settings.optimizer} optimiser cannot start: {exc}"
             ) from exc
+        # accepted: from here on the directory changes
+        warning = run.repair(torn, len(previous))
+        if warning is not None:
+            print(f"warning: {warning}", file=sys.stderr)
+        settings.recorded = len(previous)
+        try:
+            if not resumed:
+                write_outputs(compiled, run_path)
+            run.write_settings(settings)
+        except OSError as exc:
+            raise LearnError(
+                f"cannot write the run's files: {error_text(exc)}"
+                + ("" if resumed else f" (nothing kept in {run_path})")
+            ) from exc
+        attempt.accepted = True
     except BaseException:
+        if opt is not None:
+            opt.close()
         pool.shutdown()
         raise
     return _Loop(run, problem, opt, pool, settings, previous, on_progress, plots_every).run()
@@ -439,7 +571,8 @@ class _Loop:
         except OSError as exc:
             if name not in self._warned:
                 self._warned.add(name)
-                print(f"warning: {self.run_dir.path / name} not written: {exc}", file=sys.stderr)
+                where = exc.filename or self.run_dir.path / name
+                print(f"warning: {where} not written: {exc.strerror or exc}", file=sys.stderr)
 
     def _plots(self, front: Any) -> None:
         try:
@@ -480,6 +613,7 @@ class _Loop:
         except OSError as exc:
             raise LearnError(
                 f"the {len(self.evaluations)} evaluations are recorded, but the summary could "
-                f"not be written ({exc}): make room, then --resume {self.run_dir.path} writes it"
+                f"not be written ({error_text(exc)}): make room, then --resume "
+                f"{self.run_dir.path} writes it"
             ) from exc
         return LearnResult(self.run_dir.path, self.evaluations, summary, timing)

@@ -51,6 +51,7 @@ if TYPE_CHECKING:
     from skilang.runtime.learning.assessment import ParameterSet
 
     from skilang.compiler import CompileResult
+    from skilang.frontend import CheckResult
     from skilang.scenario import LearnableParameter
 
 FORMAT = "skilang-policy"
@@ -328,6 +329,15 @@ def _model(document: Any, where: str) -> PolicyDocument:
         raise PolicyError(settings_error(where, exc)) from None
 
 
+def changed_task(recorded: str, check: CheckResult) -> str | None:
+    """The content hash (skilang.frontend.task_hash) of the checked task `check` where it is
+    not `recorded` (what a policy file or a run's run.json holds: the task the values were
+    learned on), else None. The one comparison behind every refusal of an edited task: a
+    policy file, `validate`, `export`, `run --policy DIR#K`."""
+    have = task_hash(check)
+    return None if have == recorded else have
+
+
 def check_policy(
     policy: PolicyDocument, compiled: CompileResult, where: str, task: str
 ) -> dict[str, int | float | str]:
@@ -336,8 +346,8 @@ def check_policy(
     exactly the task's learnable parameters, each in its SI unit, of its type, inside its range
     and agreeing with its `shown` text. Raises PolicyError with one line otherwise."""
     assert compiled.scenario is not None
-    have = task_hash(compiled.check)
-    if policy.task_hash != have:
+    have = changed_task(policy.task_hash, compiled.check)
+    if have is not None:
         raise PolicyError(
             f"{where}: made for the task with content hash {policy.task_hash} "
             f"({printable(policy.task_file)}), but {task} has {have}: the task changed since the "

@@ -34,6 +34,7 @@ import json
 import math
 import os
 import signal
+import stat
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -55,7 +56,9 @@ from skilang.runtime.learning.executor import EXECUTORS
 from skilang.runtime.learning.optimizers import BACKENDS, OptimizerError, check_options, resolve
 from skilang.runtime.learning.space import Params, SearchSpace
 
+from skilang import fileio
 from skilang.diagnostics import shortened
+from skilang.jsonio import JSONInputError, kind_of, read_json_bounded
 from skilang.schema import MAX_COUNT, MAX_EPISODE_S, MAX_SEED
 
 EVALUATIONS = "evaluations.csv"
@@ -190,51 +193,20 @@ def _shown(value: Any) -> str:
 
 
 def atomic_write(path: Path, data: bytes, *, durable: bool = False) -> None:
-    """`path` replaced by `data` all at once (tmp file + os.replace): a reader sees the old
-    content or the new, never a part; `durable` also fsyncs the file and its directory. On a
-    failure (a full disk) the tmp file is removed, `path` is left as it was, and the OSError
+    """`path` replaced by `data` all at once (skilang.fileio.atomic_write: a unique tmp file
+    beside it, then os.replace): a reader sees the old content or the new, never a part;
+    `durable` also fsyncs the file and its directory. On a failure (a full disk, a FIFO at
+    `path`) the tmp file is removed, `path` is left as it was, and an OSError naming `path`
     propagates."""
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o644)
-        try:
-            _write_all(fd, data)
-            if durable:
-                os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
-    if durable:
-        _fsync_directory(path.parent)
-
-
-def _fsync_directory(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _write_all(fd: int, data: bytes) -> None:
-    """`data` at fd's position; a short write (a filling disk) is continued, and raises the
-    OSError that stopped it."""
-    view = memoryview(data)
-    while view:
-        n = os.write(fd, view)
-        if n <= 0:
-            raise OSError(28, os.strerror(28))
-        view = view[n:]
+    fileio.atomic_write(path, data, durable=durable)
 
 
 class RunLock:
     """The exclusive right to write a run directory: an fcntl lock on `run.lock`, held until
     `release` (or the process's death: the kernel drops it, so a killed run never leaves a
-    stale lock). The lock file holds the writer's pid, for the error a second writer gets."""
+    stale lock). The lock file holds the writer's pid, for the error a second writer gets.
+    Take it only once the directory is known to be a run (or to become one): it creates the
+    file."""
 
     def __init__(self, fd: int, path: Path) -> None:
         self._fd: int | None = fd
@@ -243,11 +215,36 @@ class RunLock:
     @classmethod
     def acquire(cls, directory: Path) -> RunLock:
         path = Path(directory) / LOCK
+        for _ in range(10):
+            fd = cls._locked(path, directory)
+            # a lock whose file was removed meanwhile (a failed new run cleans up after
+            # itself) guards nothing: lock the file that is there now
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(path))
+            except OSError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        else:
+            raise RunDirectoryError(f"{path}: cannot lock: the file keeps being replaced")
+        with contextlib.suppress(OSError):  # informative only: a full disk must not stop it
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        return cls(fd, path)
+
+    @staticmethod
+    def _locked(path: Path, directory: Path) -> int:
+        """`path` opened (created if need be) and locked: its descriptor."""
         try:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            # O_NONBLOCK: a FIFO put there is not waited on (and refused below)
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NONBLOCK, 0o644)
         except OSError as exc:
             raise RunDirectoryError(f"{path}: cannot create the lock: {_reason(exc)}") from exc
         try:
+            mode = os.fstat(fd).st_mode
+            if not stat.S_ISREG(mode):
+                raise RunDirectoryError(f"{path}: not a regular file ({kind_of(mode)})")
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
@@ -260,13 +257,18 @@ class RunLock:
         except OSError as exc:
             os.close(fd)
             raise RunDirectoryError(f"{path}: cannot lock: {_reason(exc)}") from exc
-        with contextlib.suppress(OSError):  # informative only: a full disk must not stop it
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-        return cls(fd, path)
+        except RunDirectoryError:
+            os.close(fd)
+            raise
+        return fd
 
-    def release(self) -> None:
+    def release(self, *, remove: bool = False) -> None:
+        """Drops the lock; `remove` also deletes the lock file first (a directory that did not
+        become a run keeps no trace of the attempt)."""
         if self._fd is not None:
+            if remove:
+                with contextlib.suppress(OSError):
+                    self.path.unlink()
             os.close(self._fd)  # closing the last descriptor drops the flock
             self._fd = None
 
@@ -274,25 +276,19 @@ class RunLock:
 def read_json_file(
     file: Path, limit: int, error: type[ValueError], what: str, shown: str | None = None
 ) -> Any:
-    """The JSON document in `file`, read whole (at most `limit` bytes). Raises `error` with
-    one line naming the file (`shown`, else its path) for one that is not a regular file,
-    cannot be read, is larger (then it is not `what`), is not UTF-8 or not JSON."""
+    """The JSON document in `file`, read whole (at most `limit` bytes, nested at most
+    jsonio.MAX_DEPTH levels: skilang.jsonio.read_json_bounded). Raises `error` with one line
+    naming the file (`shown`, else its path) for one that is not a regular file (a FIFO is
+    not opened in a way that blocks), cannot be read, is larger (then it is not `what`), is
+    not UTF-8, not JSON or nested too deeply."""
     where = shown or str(file)
     try:
-        if not file.is_file():
-            raise error(f"{where}: {'not a regular file' if file.exists() else 'no such file'}")
-        with file.open("rb") as f:
-            data = f.read(limit + 1)
-    except OSError as exc:
-        raise error(f"{where}: cannot be read ({_reason(exc)})") from None
-    if len(data) > limit:
-        raise error(f"{where}: larger than {limit >> 20} MiB: not {what}")
-    try:
-        return json.loads(data.decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise error(f"{where}: not UTF-8 text ({exc.reason})") from None
-    except json.JSONDecodeError as exc:
-        raise error(f"{where}:{exc.lineno}:{exc.colno}: {exc.msg}") from None
+        return read_json_bounded(file, max_bytes=limit, what=where)
+    except JSONInputError as exc:
+        message = str(exc)
+        if message.startswith(f"{where}: larger than"):
+            message += f": not {what}"
+        raise error(message) from None
 
 
 def _reason(exc: OSError) -> str:
@@ -406,7 +402,7 @@ class RunDirectory:
                 os.fsync(fd)
                 os.kill(os.getpid(), signal.SIGKILL)
             try:
-                _write_all(fd, data)
+                fileio.write_all(fd, data)
                 os.fsync(fd)
             except OSError as exc:
                 with contextlib.suppress(OSError):  # a full disk still lets a file shrink
@@ -427,9 +423,23 @@ class RunDirectory:
     def recover(self) -> tuple[list[tuple[Evaluation, float]], str | None]:
         """As `read`, and cuts a torn last line away (the writer must hold the lock); returns
         the evaluations and a warning saying what was cut, or None."""
+        rows, torn = self.inspect()
+        return rows, self.repair(torn, len(rows))
+
+    def inspect(self) -> tuple[list[tuple[Evaluation, float]], tuple[int, int] | None]:
+        """As `read`, changing nothing: the evaluations, and where a torn last line is to be
+        cut (`repair`): (the size to cut back to, its line number), or None. A resume that is
+        refused after this leaves the file byte for byte as it was (docs/learning.md)."""
         rows, keep, line = self._scan()
-        if keep is None:
-            return rows, None
+        return rows, None if keep is None else (keep, line)
+
+    def repair(self, torn: tuple[int, int] | None, complete: int) -> str | None:
+        """Cuts the torn last line `inspect` found (None: nothing to do) away, the writer
+        holding the lock; returns the warning saying what was cut (`complete`: the rows
+        before it)."""
+        if torn is None:
+            return None
+        keep, line = torn
         path = self.evaluations_path
         try:
             with path.open("r+b") as f:
@@ -440,8 +450,8 @@ class RunDirectory:
             raise RunDirectoryError(
                 f"{path}: cannot cut the torn last row: {_reason(exc)}"
             ) from exc
-        what = "the header" if line == 1 else f"evaluation {len(rows)}"
-        return rows, (
+        what = "the header" if line == 1 else f"evaluation {complete}"
+        return (
             f"{path}:{line}: the last row was torn (the run stopped while writing it): "
             f"removed; {what} is written again"
         )

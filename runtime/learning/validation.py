@@ -33,6 +33,7 @@ from skilang.runtime.learning.assessment import (
     policy_sets,
     read_summary,
 )
+from skilang.runtime.learning.policy_file import changed_task
 from skilang.runtime.learning.records import (
     RunDirectory,
     RunDirectoryError,
@@ -44,7 +45,8 @@ from skilang.runtime.world import StartSet
 
 from skilang.compiler import CompileResult, compile_file
 from skilang.diagnostics import printable, render_text
-from skilang.frontend import task_hash
+from skilang.fileio import check_output, error_text
+from skilang.jsonio import JSONInputError, read_json_bounded
 
 #: The 97.5 % quantile of the standard normal: the z of a two-sided 95 % interval.
 Z95 = 1.959963984540054
@@ -135,11 +137,12 @@ def run_task(settings: RunSettings, folder: Path, task_file: str | None) -> Comp
         first = next((d for d in compiled.diagnostics if d.severity == "error"), None)
         line = render_text(first, compiled.sources).splitlines()[0] if first else shown
         raise ValidateError(f"the run's task does not compile: {line}")
-    if settings.task_hash is not None and task_hash(compiled.check) != settings.task_hash:
+    have = None if settings.task_hash is None else changed_task(settings.task_hash, compiled.check)
+    if have is not None:
         raise ValidateError(
-            f"{shown} changed since the run (content hash {task_hash(compiled.check)}, the "
-            f"run's {settings.task_hash}): its solutions were learned on another task; give "
-            "the run's own version with --task FILE"
+            f"{shown} changed since the run (content hash {have}, the run's "
+            f"{settings.task_hash}): its solutions were learned on another task; give the "
+            "run's own version with --task FILE"
         )
     return compiled
 
@@ -208,6 +211,11 @@ def validate(
             f"--seed {seed} is the run's own seed: its worlds are the ones it learned on; give "
             "another (default: one derived from it)"
         )
+    try:  # a FIFO where the report goes is refused before the solutions run
+        check_output(path_of(folder, starts))
+        check_output(folder / LOG)
+    except OSError as exc:
+        raise ValidateError(error_text(exc)) from None
     compiled = run_task(settings, folder, task_file)
     assert compiled.scenario is not None and compiled.task is not None
     try:
@@ -237,7 +245,9 @@ def validate(
             episode_s=settings.episode_s,
             log=folder / LOG,
         )
-    except (OSError, ValueError, KeyError, RuntimeError, RunError) as exc:
+    except OSError as exc:
+        raise ValidateError(error_text(exc)) from None
+    except (ValueError, KeyError, RuntimeError, RunError) as exc:
         raise ValidateError(str(exc)) from None
     wall = time.perf_counter() - t0
     required = settings.require_success  # as the run was started (run.json)
@@ -341,15 +351,10 @@ def read_validation(folder: Path, starts: StartSet) -> dict[str, Any] | None:
     if not path.exists():
         return None
     try:
-        if not path.is_file():
-            raise ValidateError(f"{where}: not a regular file")
-        if path.stat().st_size > _MAX_BYTES:
-            raise ValidateError(f"{where}: larger than {_MAX_BYTES >> 20} MiB")
-        document = json.loads(path.read_bytes().decode("utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        if isinstance(exc, ValidateError):
-            raise
-        raise ValidateError(f"{where}: cannot be read ({exc})") from None
+        document = read_json_bounded(path, max_bytes=_MAX_BYTES, what=where)
+    except JSONInputError as exc:  # not a regular file, too large, too deep, not JSON
+        reason = str(exc).removeprefix(where).removeprefix(":").strip()  # LINE:COL: ... too
+        raise ValidateError(f"{where}: cannot be read ({reason})") from None
     if not isinstance(document, dict) or document.get("format") != FORMAT:
         raise ValidateError(f"{where}: not a validation of this skilang (format {FORMAT})")
     try:

@@ -57,6 +57,7 @@ from skilang.runtime.learning.optimizers.base import (
 )
 from skilang.runtime.learning.space import Params, SearchSpace
 
+from skilang.jsonio import JSONInputError, loads_bounded
 from skilang.schema import BUILTIN_OPTIMIZERS
 
 
@@ -274,17 +275,24 @@ class HyperMapperOptimizer(Optimizer):
         if self._proc is None:
             self._start()
         assert self._proc is not None and self._proc.stdout is not None
-        line = self._proc.stdout.readline()
-        try:
-            message = json.loads(line) if line.strip() else None
-        except ValueError:
-            message = None
-        if not isinstance(message, dict):
+        line = self._proc.stdout.readline(hypermapper_child.MAX_LINE + 1)
+        if not line.strip():
             raise self._failed("stopped")
+        try:
+            message = loads_bounded(line, max_bytes=hypermapper_child.MAX_LINE, what="its message")
+        except JSONInputError as exc:  # a line cut at the limit is no JSON either
+            raise self._failed(f"sent no protocol message ({exc})") from None
+        if not isinstance(message, dict):
+            raise self._failed("sent no protocol message (not a JSON object)")
         if "ask" not in message:
             # its iterations cover the budget: ending early is a bug to report, not to hide
             raise self._failed(f"ended its iterations after {len(self.history)} evaluations")
-        self._batch = list(enumerate(self._from_child(c) for c in message["ask"]))
+        asked = message["ask"]
+        if not isinstance(asked, list) or not all(
+            isinstance(c, dict) and all(safe in c for safe in self._names.values()) for c in asked
+        ):
+            raise self._failed("sent no protocol message (an ask that is no list of points)")
+        self._batch = list(enumerate(self._from_child(c) for c in asked))
         self._slots = [""] * len(self._batch)
         self._slot_of = {}
         if self._leftover:

@@ -32,8 +32,12 @@ from skilang.runtime.learning.optimizers.base import derived_seed
 from skilang.runtime.lifetime import die_with_parent
 from skilang.runtime.threads import single_threaded_blas
 
+from skilang.jsonio import loads_bounded, read_json_bounded
+
 #: The name of HyperMapper's feasibility output (`feasible_output`) in the scenario and data.
 FEASIBLE = "feasible"
+#: The longest protocol line either side reads (bytes): a batch of 1024 points is ~100 KB.
+MAX_LINE = 16 << 20
 
 
 def reseed(seed: int, results: int) -> None:
@@ -76,8 +80,7 @@ def main(config_path: str, log_path: str, workdir: str, seed: int, done: int) ->
     _compat(models)
     single_threaded_blas()  # its models' fits share the cores with the loop's workers
 
-    with open(config_path) as f:
-        config = json.load(f)
+    config = read_json_bounded(config_path, max_bytes=MAX_LINE)
     names: list[str] = config["optimization_objectives"]
     constrained = "feasible_output" in config
 
@@ -88,10 +91,12 @@ def main(config_path: str, log_path: str, workdir: str, seed: int, done: int) ->
         n = 1 if single else len(first)
         batch = [{k: (v if single else v[i]) for k, v in configs.items()} for i in range(n)]
         proto_out.write(json.dumps({"ask": batch}, default=float) + "\n")
-        line = proto_in.readline()
+        line = proto_in.readline(MAX_LINE + 1)
         if not line:
             raise SystemExit(0)  # the parent went away
-        message = json.loads(line)
+        # JSONInputError (too long, too deep, not JSON) ends the child with its reason in the
+        # log, which the parent reports
+        message = loads_bounded(line, max_bytes=MAX_LINE, what="the learner's message")
         losses: list[list[float]] = message["losses"]
         results += len(losses)
         reseed(seed, results)
