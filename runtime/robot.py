@@ -42,7 +42,10 @@ class RobotDescription:
     mount_body: str
 
 
-#: The KUKA LBR iiwa 14 R820 (runtime/assets/iiwa14.xml); entry point `iiwa14`.
+#: The KUKA LBR iiwa 14 R820 (runtime/assets/iiwa14.xml); entry point `iiwa14`. The parts of it
+#: fixed in every configuration, which the checker reads without the runtime, are declared
+#: with the compiler's data: `skilang.shapes.IIWA14_VOLUMES` (entry point `iiwa14` of
+#: `skilang.robot_volumes`).
 IIWA14 = RobotDescription("iiwa14", IIWA14_XML, NQ, FLANGE, "link7")
 
 

@@ -39,6 +39,7 @@ CODES: dict[str, str] = {
     "E310": "property value outside the bounds its type declares (e.g. `radius: length > 0`)",
     "E311": "bad property bounds: on a kind that is not a quantity, two of one side, or empty",
     "E312": "unknown plug-in name: no installed tool or robot model of that name",
+    "E313": "an installed plug-in the task uses cannot be loaded (broken, wrong or claimed twice)",
     # units
     "E401": "unknown unit",
     "E402": "unit has the wrong dimension",

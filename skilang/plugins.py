@@ -1,7 +1,8 @@
 """Plug-in families: one model for everything another installed package may add.
 
-A *family* is a kind of plug-in (skill implementations, object builders, tools, robot models,
-optimiser back ends, planners, reward terms, command-line commands). Each is a `PluginFamily`
+A *family* is a kind of plug-in (skill implementations, object builders, object shapes, tools,
+robot models and their fixed volumes, optimiser back ends, planners, reward terms, command-line
+commands). Each is a `PluginFamily`
 declared once, in the catalogue at the end of this module, with
 
 - its entry-point group (`skilang.tools`, ...): a distribution adds a plug-in with an entry
@@ -45,6 +46,8 @@ from typing import TYPE_CHECKING, Any, Generic, TypeVar, overload
 
 if TYPE_CHECKING:
     from importlib.metadata import EntryPoint
+
+    from skilang.shapes import FixedVolume, Shape
 
 T = TypeVar("T")
 
@@ -382,6 +385,18 @@ def _with_spec(name: str, obj: object) -> str | None:
     return None
 
 
+def _is_shape(name: str, obj: object) -> str | None:
+    from skilang.shapes import shape_problem  # light: data classes only
+
+    return shape_problem(name, obj)
+
+
+def _are_volumes(name: str, obj: object) -> str | None:
+    from skilang.shapes import volumes_problem
+
+    return volumes_problem(name, obj)
+
+
 def _all(*checks: Check) -> Check:
     def check(name: str, obj: object) -> str | None:
         return next((r for c in checks if (r := c(name, obj)) is not None), None)
@@ -403,6 +418,16 @@ OBJECT_PLUGINS: PluginFamily[Any] = PluginFamily(
     "an object builder (with `geometry` and `build`)",
     check=_has("geometry", "build"),
 )
+#: The solids of object types (skilang/shapes.py): type name -> a `skilang.shapes.Shape`, data
+#: the physical checks read and the builder of the same name takes its defaults from. An
+#: object's shape is that of the nearest type up its hierarchy with a builder or a shape (as
+#: the runtime picks builders); a builder without a shape is a point to the checker.
+SHAPE_PLUGINS: PluginFamily[Shape] = PluginFamily(
+    "skilang.shapes",
+    "shape",
+    "a skilang.shapes.Shape (a Box or a Cylinder)",
+    check=_is_shape,
+)
 #: The tools an arm carries (runtime/tools.py): a `ToolBuilder`, `Arm { tool "NAME" }`.
 TOOL_PLUGINS: PluginFamily[Any] = PluginFamily(
     "skilang.tools", "tool", "a tool builder (a callable)", check=_is_callable, default="peg"
@@ -411,6 +436,15 @@ TOOL_PLUGINS: PluginFamily[Any] = PluginFamily(
 #: runtime narrows the check to the type (runtime/plugins.py).
 ROBOT_PLUGINS: PluginFamily[Any] = PluginFamily(
     "skilang.robots", "robot", "a robot description", default="iiwa14"
+)
+#: The parts of each robot model fixed in every joint configuration (skilang/shapes.py): robot
+#: model name (as in `skilang.robots`) -> a tuple of `skilang.shapes.FixedVolume`; a robot
+#: without an entry has none the checker knows.
+ROBOT_VOLUME_PLUGINS: PluginFamily[tuple[FixedVolume, ...]] = PluginFamily(
+    "skilang.robot_volumes",
+    "robot volumes",
+    "a robot's fixed volumes (a tuple of skilang.shapes.FixedVolume)",
+    check=_are_volumes,
 )
 #: Optimiser back ends (runtime/learning/optimizers): `spec` (its options, a TermSpec) and
 #: `create(...)`. The default is the back end benchmarks/optimizer_bench.py chose
@@ -453,8 +487,10 @@ FAMILIES: dict[str, PluginFamily[Any]] = {
     for f in (
         SKILL_PLUGINS,
         OBJECT_PLUGINS,
+        SHAPE_PLUGINS,
         TOOL_PLUGINS,
         ROBOT_PLUGINS,
+        ROBOT_VOLUME_PLUGINS,
         OPTIMIZER_PLUGINS,
         PLANNER_PLUGINS,
         REWARD_PLUGINS,

@@ -6,6 +6,9 @@ checking. Planner-level codes (E802, E803) and W103 are covered in tests/test_co
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 from pathlib import Path
 
 import pytest
@@ -13,6 +16,7 @@ import pytest
 from skilang.codes import CODES
 from skilang.diagnostics import render_text
 from skilang.frontend import check_file
+from skilang.plugins import REWARD_PLUGINS, PluginFamily
 
 WORLD = """use stdlib.manipulation
 world {
@@ -69,6 +73,7 @@ CASES: dict[str, str] = {
     "E310": WORLD % "    q: Peg { radius @@-5 mm }",
     "E311": "type A {\n    name: string @@> 0\n}\n",
     "E312": WORLD % '    a2: Arm { tool @@"hammer" }',
+    "E313": LEARN % "    objective o maximize { @@broken_term }",
     "E401": WORLD % "    q: Peg { radius 5 @@furlong }",
     "E402": WORLD % "    q: Peg { radius 5 @@N }",
     "E403": WORLD % "    q: Peg { radius @@5 }",
@@ -130,6 +135,18 @@ CASES: dict[str, str] = {
     % "",
 }
 
+
+def _broken_reward_term() -> AbstractContextManager[object]:
+    """An installed reward term that is not one: registered in code through a view of its
+    family that checks nothing, so that loading it through the family fails the interface
+    check, as a broken installed plug-in does."""
+    lenient: PluginFamily[object] = PluginFamily(REWARD_PLUGINS.group, "reward term", "anything")
+    return lenient.registered_as("broken_term", object())
+
+
+#: What a case needs in this process besides its source.
+SETUP: dict[str, Callable[[], AbstractContextManager[object]]] = {"E313": _broken_reward_term}
+
 # Tested below, in test_compile.py or (W105, a planner time limit) in test_planners.py.
 NOT_HERE = {"E003", "E101", "E102", "E802", "E803", "W103", "W105"}
 NOT_HERE |= {"E004", "E005", "E006", "E103", "E104", "E105"}  # files and `use`: test_inputs.py
@@ -152,7 +169,8 @@ def test_diagnostic(code: str, tmp_path: Path) -> None:
     text, line, column = _locate(CASES[code])
     path = tmp_path / "task.sk"
     path.write_text(text)
-    result = check_file(str(path))
+    with SETUP.get(code, contextlib.nullcontext)():
+        result = check_file(str(path))
     found = [d for d in result.diagnostics if d.code == code]
     assert found, f"expected {code}, got {[(d.code, d.message) for d in result.diagnostics]}"
     d = found[0]

@@ -5,8 +5,12 @@ from __future__ import annotations
 
 import json
 import re
+import sys
 from pathlib import Path
+from typing import Any
 
+import numpy as np
+import pytest
 from helpers import ROOT
 
 from skilang.compiler import compile_file
@@ -105,3 +109,84 @@ def test_the_editor_grammar_s_keywords_are_the_parser_s() -> None:
     listed = re.fullmatch(r"\\b\(\?:([a-z_|]+)\)\\b", pattern["match"])
     assert listed is not None
     assert sorted(listed.group(1).split("|")) == keywords()
+
+
+def _built_bounds(builder: Any, world: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """The axis-aligned bounds (m, the object's frame) of every geom the builder adds for
+    object `name`, from the compiled MuJoCo model."""
+    import mujoco
+
+    spec = mujoco.MjSpec()
+    builder.build(spec.worldbody.add_body(), world, name, builder.geometry(world, name))
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    corners = []
+    for i in range(model.ngeom):
+        kind, size = int(model.geom_type[i]), model.geom_size[i]
+        if kind == mujoco.mjtGeom.mjGEOM_BOX:
+            half = size
+        else:
+            assert kind == mujoco.mjtGeom.mjGEOM_CYLINDER, kind
+            half = np.array([size[0], size[0], size[1]])
+        rot = data.geom_xmat[i].reshape(3, 3)
+        for sign in np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).T.reshape(-1, 3):
+            corners.append(data.geom_xpos[i] + rot @ (sign * half))
+    points = np.array(corners)
+    return points.min(axis=0), points.max(axis=0)
+
+
+def test_each_builder_s_defaults_are_its_declared_shape_s() -> None:
+    """The declared shapes (skilang.shapes, the data the checker reads) are the one source of
+    the object builders' defaults: skilang's builders and shapes name the same types, each
+    builder's module holds the declared shape object itself (no copy), and an object given no
+    values is built with the shape's defaults: its extent where its pose is, a hole through
+    the whole height, a tray's slots (radius, depth, the face they lie on)."""
+    import mujoco
+    from skilang.runtime.objects import tray
+    from skilang.runtime.world import WorldInstance, WorldObjectState
+
+    from skilang.plugins import OBJECT_PLUGINS, SHAPE_PLUGINS
+    from skilang.shapes import Box
+
+    assert set(_own_entry_points(OBJECT_PLUGINS.group)) == set(
+        _own_entry_points(SHAPE_PLUGINS.group)
+    )
+    for name in _own_entry_points(OBJECT_PLUGINS.group):
+        builder, shape = OBJECT_PLUGINS.load(name), SHAPE_PLUGINS.load(name)
+        module = sys.modules[type(builder).__module__]
+        assert any(v is shape for v in vars(module).values()), name
+        props: dict[str, object] = {}
+        if isinstance(shape, Box) and shape.hole is not None:
+            props[shape.hole.radius] = 0.006  # no default: a task gives it
+        world = WorldInstance(0, 0, {"o": WorldObjectState("o", name, props)}, {}, {})
+        low, high = _built_bounds(builder, world, "o")
+        if isinstance(shape, Box):
+            sx, sy, sz = shape.default
+            z0 = -sz if shape.origin == "top" else 0.0
+            expected = ((-sx / 2, -sy / 2, z0), (sx / 2, sy / 2, z0 + sz))
+        else:
+            r, length = shape.radius_default, shape.length_default
+            expected = ((-r, -r, 0.0), (r, r, length))
+        assert np.allclose(low, expected[0]) and np.allclose(high, expected[1]), name
+        if isinstance(shape, Box) and shape.hole is not None:
+            assert builder.geometry(world, "o").extra["hole_depth"] == shape.default[2]
+    # the tray's slots: the locations on its face (within `on_face`), collars of the defaults
+    slots = SHAPE_PLUGINS.load("Tray")
+    assert isinstance(slots, Box) and slots.slots is not None
+    face = slots.slots.on_face
+    objects = {"o": WorldObjectState("o", "Tray", {})}
+    for slot, z in (("s", 0.0), ("t", 0.9 * face), ("u", 1.1 * face)):
+        offset = np.array([0.0, 0.0, z])
+        objects[slot] = WorldObjectState(slot, "Pose", {"relative_to": "o", "offset": offset})
+    world = WorldInstance(0, 0, objects, {}, {})
+    assert tray.slots(world, "o") == ["s", "t"]
+    spec = mujoco.MjSpec()
+    builder = OBJECT_PLUGINS.load("Tray")
+    builder.build(spec.worldbody.add_body(), world, "o", builder.geometry(world, "o"))
+    model = spec.compile()
+    collar = [i for i in range(model.ngeom) if model.geom(i).name.startswith("obj:o/s/collar")]
+    assert collar
+    inner = min(np.hypot(*model.geom_pos[i][:2]) - model.geom_size[i][0] for i in collar)
+    assert inner == pytest.approx(slots.slots.radius_default)
+    assert {round(2 * model.geom_size[i][2], 12) for i in collar} == {slots.slots.depth_default}

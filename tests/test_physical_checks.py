@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
-from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
@@ -21,10 +20,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from skilang.check import geometry
-from skilang.check.geometry import SHAPES, Box, Cylinder
 from skilang.check.physical import IDENTITY, _lowest, penetration, prism_piece
 from skilang.diagnostics import Diagnostic
 from skilang.frontend import check_file
+from skilang.plugins import (
+    OBJECT_PLUGINS,
+    ROBOT_PLUGINS,
+    ROBOT_VOLUME_PLUGINS,
+    SHAPE_PLUGINS,
+    PluginFamily,
+)
+from skilang.shapes import Box, Cylinder
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -356,26 +362,100 @@ def test_an_unclipped_normal_counts_three_standard_deviations(tmp_path: Path) ->
     assert [d.code for d in found] == ["W106"] and "3 standard" in found[0].notes[-1]
 
 
+# ---- the declared data: looked up through the plug-in families -----------------------------
+
+
+def test_a_builder_without_a_shape_is_a_point_and_a_shape_is_looked_up_along_the_types(
+    tmp_path: Path,
+) -> None:
+    """A subtype with a builder of its own but no declared shape is its pose: it can stand 50
+    mm into the floor that a hole box of its size reaches, only its pose is checked."""
+    text = TASK.replace("world {", "type Fixture: HoleBox\nworld {").replace(
+        "box: HoleBox", "box: Fixture"
+    )
+    for key, value in (("BOX", "(0.55, 0, 0.05) m"), ("PEG", "5 mm"), (" HOLE", "")):
+        text = text.replace(key, value)
+    path = tmp_path / "t.sk"
+    path.write_text(text.replace("WORLD", "").replace("REST", ""))
+    builder = _builder("HoleBox")
+    with OBJECT_PLUGINS.registered_as("Fixture", builder):
+        assert check_file(str(path)).diagnostics == []
+        sunk = path.read_text().replace("(0.55, 0, 0.05) m", "(0.55, 0, -0.05) m")
+        path.write_text(sunk)
+        (d,) = check_file(str(path)).diagnostics
+        assert d.code == "E620" and "its pose is at z = -50 mm" in d.message
+    # with a shape of its own (no builder needed), it is that solid: a box standing on its
+    # pose, 50 mm above the floor, is clear of it
+    slab = Box("size", (0.12, 0.12, 0.02), "bottom")
+    path.write_text(sunk.replace("-0.05) m", "0.05) m"))
+    with SHAPE_PLUGINS.registered_as("Fixture", slab):
+        assert check_file(str(path)).diagnostics == []
+
+
+def test_a_shape_that_cannot_be_loaded_is_e313_once_and_its_objects_are_points(
+    tmp_path: Path,
+) -> None:
+    lenient: PluginFamily[object] = PluginFamily(SHAPE_PLUGINS.group, "shape", "anything")
+    world = (
+        "    crate: PushObject { pose (0.3, 0.3, 0) m }\n"
+        "    low: PushObject { pose (0.3, -0.3, -0.1) m }"
+    )
+    with lenient.registered_as("PushObject", Box("size", (0.1, -1.0, 0.05), "bottom")):
+        found = check(tmp_path, world=world)
+    assert located(found) == [("E313", 9, 12), ("E620", 10, 40)]
+    assert "the shape of 'PushObject' cannot be loaded" in found[0].message
+    assert "default[1] is -1.0, not a positive finite length" in found[0].message
+    assert "its pose is at z = -100 mm" in found[1].message
+
+
+def test_the_robot_s_fixed_volumes_are_its_declared_data(tmp_path: Path) -> None:
+    """The volumes are looked up by the robot's name, and an arm that names no robot has the
+    robots family's default; a robot declaring none has none; an entry that cannot be loaded
+    is E313 at the robot's name."""
+    inside = "(0.05, 0, 0.1) m"
+    assert [d.code for d in check(tmp_path, box=inside)] == ["E622"]
+    path = tmp_path / "task.sk"
+    text = path.read_text().replace('    iiwa: Robot { model "iiwa14" }\n', "")
+    path.write_text(text.replace("robot iiwa, ", ""))
+    assert ROBOT_PLUGINS.default == "iiwa14"
+    (d,) = check_file(str(path)).diagnostics
+    assert d.code == "E622" and "iiwa14's base" in d.message
+    lenient: PluginFamily[object] = PluginFamily(ROBOT_VOLUME_PLUGINS.group, "volumes", "any")
+    with ROBOT_VOLUME_PLUGINS.registered_as("iiwa14", ()):
+        assert check(tmp_path, box=inside) == []  # none declared: nothing fixed to check
+    with lenient.registered_as("iiwa14", "not volumes"):
+        found = check(tmp_path, box=inside)
+    assert located(found) == [("E313", 3, 25)]
+    assert "the fixed volumes of the robot 'iiwa14' cannot be loaded" in found[0].message
+
+
 # ---- the geometry the checker knows, against the runtime's -----------------------------------
 
 
-def test_every_installed_object_builder_has_a_shape() -> None:
-    installed = {ep.name for ep in entry_points(group="skilang.objects")}
-    assert installed <= set(SHAPES)
+def _own(group: str) -> dict[str, str]:
+    """skilang's own entry points of `group` (pyproject.toml): name -> value."""
+    import importlib.metadata
+
+    dist = importlib.metadata.distribution("skilang")
+    return {ep.name: ep.value for ep in dist.entry_points if ep.group == group}
+
+
+def test_every_own_object_builder_has_a_shape_of_its_name() -> None:
+    assert set(_own(OBJECT_PLUGINS.group)) == set(_own(SHAPE_PLUGINS.group))
+    assert set(_own(ROBOT_VOLUME_PLUGINS.group)) <= set(_own(ROBOT_PLUGINS.group))
 
 
 def _builder(name: str) -> Any:
-    (ep,) = [e for e in entry_points(group="skilang.objects") if e.name == name]
-    return ep.load()
+    return OBJECT_PLUGINS.load(name)
 
 
-@pytest.mark.parametrize("name", sorted(SHAPES))
+@pytest.mark.parametrize("name", sorted(_own(SHAPE_PLUGINS.group)))
 def test_each_shape_is_its_builder_s_geometry(name: str) -> None:
     """Defaults, the height of the top and bottom faces over the pose and the lowest point
     agree with the builder's geometry, for its defaults and for other values."""
     from skilang.runtime.world import WorldInstance, WorldObjectState
 
-    shape = SHAPES[name]
+    shape = SHAPE_PLUGINS.load(name)
     rng = np.random.default_rng(0)
     for trial in range(4):
         props: dict[str, object] = {}
@@ -402,20 +482,33 @@ def test_each_shape_is_its_builder_s_geometry(name: str) -> None:
             assert g.extra["radius"] == pytest.approx(dims[0])
 
 
-def test_the_slot_defaults_are_the_tray_s() -> None:
-    from skilang.runtime.objects import tray
-
-    tray_shape = SHAPES["Tray"]
-    assert isinstance(tray_shape, Box) and tray_shape.slots is not None
-    slots = tray_shape.slots
-    assert slots.radius_default == tray.DEFAULT_SLOT_RADIUS and slots.on_face == tray.ON_FACE
+@pytest.mark.parametrize("name", sorted(_own(SHAPE_PLUGINS.group)))
+def test_each_shape_names_properties_of_its_type(name: str, tmp_path: Path) -> None:
+    """The properties a shape reads are those its type declares (stdlib_skills/manipulation.sk):
+    an object giving each of them is clean."""
+    shape = SHAPE_PLUGINS.load(name)
+    given = []
+    if isinstance(shape, Box):
+        given.append(f"{shape.size} (0.1, 0.1, 0.1) m")
+        if shape.hole is not None:
+            given += [f"{shape.hole.radius} 5 mm", f"{shape.hole.depth} 50 mm"]
+        if shape.slots is not None:
+            given += [f"{shape.slots.radius} 5 mm", f"{shape.slots.depth} 10 mm"]
+    else:
+        given += [f"{shape.radius} 5 mm", f"{shape.length} 50 mm"]
+    path = tmp_path / "t.sk"
+    path.write_text(
+        f"use stdlib.manipulation\nworld {{\n    o: {name} {{ {', '.join(given)} }}\n}}\n"
+        "goal hand_empty(o)\n"
+    )
+    codes = [d.code for d in check_file(str(path)).diagnostics]
+    assert "E303" not in codes and "E304" not in codes, codes
 
 
 def test_the_floor_and_the_penetration_are_the_runtime_s() -> None:
-    from skilang.runtime import plugins, scene
+    from skilang.runtime import scene
 
     assert geometry.PENETRATION == scene.START_PENETRATION
-    assert geometry.DEFAULT_ROBOT == plugins.DEFAULT_ROBOT
 
 
 def test_the_robot_s_fixed_volumes_lie_inside_its_geometry_in_every_configuration() -> None:
@@ -423,8 +516,9 @@ def test_the_robot_s_fixed_volumes_lie_inside_its_geometry_in_every_configuratio
     MJCF, for random joint values too (link 1's capsule turns about its own axis)."""
     from skilang.runtime import plugins
 
-    assert set(geometry.ROBOT_VOLUMES) <= {ep.name for ep in entry_points(group="skilang.robots")}
-    for model_name, volumes in geometry.ROBOT_VOLUMES.items():
+    assert set(ROBOT_VOLUME_PLUGINS.names()) <= set(ROBOT_PLUGINS.names())
+    for model_name in ROBOT_VOLUME_PLUGINS.names():
+        volumes = ROBOT_VOLUME_PLUGINS.load(model_name)
         robot = plugins.robot(model_name)
         model = mujoco.MjModel.from_xml_path(str(robot.mjcf))
         data = mujoco.MjData(model)

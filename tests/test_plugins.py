@@ -1,7 +1,8 @@
 """The plug-in families (skilang/plugins.py): a separately installed package adds an optimiser,
-a planner and a reward term, which are listed (from metadata, nothing imported) and used by
-the real command line; and the model's rules, shown on every family: the conflict rule, the
-interface check at load, registration in code, listing without importing."""
+a planner, a reward term and an object type's shape, which are listed (from metadata, nothing
+imported) and used by the real command line; and the model's rules, shown on every family:
+the conflict rule, the interface check at load, registration in code, listing without
+importing."""
 
 from __future__ import annotations
 
@@ -28,6 +29,7 @@ from skilang.plugins import (
     UnknownPlugin,
 )
 from skilang.schema import OPTIMIZERS, REWARD_TERMS, ArgSpec, TermSpec
+from skilang.shapes import Cylinder, FixedVolume
 
 # ---- a third-party package: myplug ------------------------------------------------------------
 
@@ -136,7 +138,38 @@ class BreadthFirst:
         return plan_from_actions(actions, task, strips.pddl, self.name)
 '''
 
+#: The shape of the package's object type `Crate`, declared as data (no builder: the checker
+#: reads it without the runtime). A module of its own, as light as skilang.shapes.
+MYPLUG_SHAPES = '''
+"""myplug's object shapes (data only)."""
+
+from skilang.shapes import Box
+
+#: A crate of `size` (default 0.2 x 0.2 x 0.1 m), its pose the centre of its top face.
+CRATE = Box("size", (0.2, 0.2, 0.1), "top")
+'''
+
+#: A task using the crate: its top face 50 mm above the floor, so its default 100 mm of height
+#: reach 50 mm below it (the package's type is declared in the task).
+CRATE_TASK = """use stdlib.manipulation
+type Crate: Object {
+    size: length[3] > 0
+}
+world {
+    crate: Crate { pose (0.5, 0, 0.05) m }
+    spot: Pose { relative_to crate, offset (0, 0, 0.1) m }
+    arm: Arm { start home }
+    home: Pose { joints (0, 0.785, 0, -1.571, 0, 0.785, 0) rad }
+    at(arm, home)
+    approach_of(spot, crate)
+}
+goal approach_of(spot, crate)
+"""
+
 MYPLUG_ENTRY_POINTS = """
+[skilang.shapes]
+Crate = myplug.shapes:CRATE
+
 [skilang.optimizers]
 sobol = myplug:SOBOL
 
@@ -166,7 +199,12 @@ def myplug(tmp_path: Path) -> Path:
     return _install(
         tmp_path / "site",
         "myplug",
-        {"__init__": MYPLUG_INIT, "sobol": MYPLUG_SOBOL, "planner": MYPLUG_PLANNER},
+        {
+            "__init__": MYPLUG_INIT,
+            "sobol": MYPLUG_SOBOL,
+            "planner": MYPLUG_PLANNER,
+            "shapes": MYPLUG_SHAPES,
+        },
         MYPLUG_ENTRY_POINTS,
     )
 
@@ -255,6 +293,45 @@ def test_checking_a_task_reads_a_plugin_s_schema_without_the_runtime(
     assert r.returncode == 1 and "error[E704]" in r.stderr and "skip" in r.stderr, r.stderr
 
 
+def test_an_installed_shape_is_checked_without_a_builder_or_the_runtime(
+    myplug: Path, tmp_path: Path
+) -> None:
+    """A package declares the shape of its object type `Crate` (an entry point of
+    `skilang.shapes`, no builder): `skilang check` reads it, through the type hierarchy, and
+    finds the crate reaching below the floor (E620) at its height; without the package the
+    crate is no solid. Checking imports the package's shape module, no runtime module."""
+    task = tmp_path / "crate.sk"
+    task.write_text(CRATE_TASK)
+    r = _skilang(myplug, "check", str(task))
+    assert r.returncode == 1, r.stderr
+    assert f"{task}:6:34: error[E620]: 'crate' reaches 50 mm below the floor" in r.stderr, r.stderr
+    sub = tmp_path / "sub.sk"  # a subtype without a shape of its own uses its parent's
+    sub.write_text(
+        CRATE_TASK.replace("world {", "type Bin: Crate\nworld {").replace(
+            "crate: Crate", "crate: Bin"
+        )
+    )
+    r = _skilang(myplug, "check", str(sub))
+    assert r.returncode == 1 and "error[E620]" in r.stderr, r.stderr
+    out = _python(
+        myplug,
+        f"""
+        import sys
+        from skilang.frontend import check_file
+        result = check_file({str(task)!r})
+        print([d.code for d in result.diagnostics])
+        loaded = ("skilang.runtime", "mujoco", "myplug")
+        print(sorted(m for m in sys.modules if m.startswith(loaded)))
+        """,
+    )
+    assert out.splitlines() == ["['E620']", "['myplug', 'myplug.shapes']"]
+    r = subprocess.run(
+        [sys.executable, "-m", "skilang", "check", str(task)],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+
+
 def test_an_installed_planner_plans_for_compile(myplug: Path, tmp_path: Path) -> None:
     r = _skilang(
         myplug, "compile", "tasks/gripper.sk", "--planner", "bfs", "--out", str(tmp_path / "out"),
@@ -336,8 +413,9 @@ def test_every_family_has_one_declaration_and_skilang_registers_its_own() -> Non
     import importlib.metadata
 
     assert set(FAMILIES) == {
-        "skilang.skills", "skilang.objects", "skilang.tools", "skilang.robots",
-        "skilang.optimizers", "skilang.planners", "skilang.rewards", "skilang.commands",
+        "skilang.skills", "skilang.objects", "skilang.shapes", "skilang.tools", "skilang.robots",
+        "skilang.robot_volumes", "skilang.optimizers", "skilang.planners", "skilang.rewards",
+        "skilang.commands",
     }  # fmt: skip
     own = {ep.group for ep in importlib.metadata.distribution("skilang").entry_points}
     assert set(FAMILIES) <= own
@@ -406,6 +484,10 @@ def _valid_plugin(group: str, name: str) -> object:
         from skilang.runtime.robot import IIWA14
 
         return IIWA14
+    if group == "skilang.shapes":
+        return Cylinder("radius", 0.01, "length", 0.1)
+    if group == "skilang.robot_volumes":
+        return (FixedVolume("base", 0.1, 0.0, 0.2),)
     return Thing()
 
 
@@ -415,6 +497,10 @@ def _valid_plugin(group: str, name: str) -> object:
         ("skilang.skills", "not_a_class", "is not a class"),
         ("skilang.objects", "not_a_class", "is not an object builder"),
         ("skilang.tools", "not_a_class", "is not a tool builder"),
+        ("skilang.shapes", "not_a_class", "is not a skilang.shapes.Shape"),
+        ("skilang.shapes", "flat_box", "its `default` is (0.1, 0.1), not a size"),
+        ("skilang.robot_volumes", "not_a_class", "not a tuple of skilang.shapes.FixedVolume"),
+        ("skilang.robot_volumes", "upside_down", "the z range of 'base' is [0.2, 0.1]"),
         ("skilang.optimizers", "no_spec", "its `spec` is None"),
         ("skilang.optimizers", "wrong_spec", "its `spec` is named 'other', not 'bad'"),
         ("skilang.planners", "no_solve", "it has no `prepare`, `solve`"),
@@ -426,8 +512,11 @@ def test_a_plugin_that_is_not_what_its_family_needs_is_an_error_naming_it(
     site: Path, group: str, bad: str, why: str
 ) -> None:
     (site / "broken_plug.py").write_text(
-        "from skilang.schema import TermSpec\n\n"
+        "from skilang.schema import TermSpec\n"
+        "from skilang.shapes import Box, FixedVolume\n\n"
         "not_a_class = 42\n\n"
+        "flat_box = Box('size', (0.1, 0.1), 'top')\n"
+        "upside_down = (FixedVolume('base', 0.1, 0.2, 0.1),)\n\n"
         "def no_spec(*args):\n    pass\n\n"
         "def wrong_spec(*args):\n    pass\n\n"
         "wrong_spec.spec = TermSpec('other', '')\n"

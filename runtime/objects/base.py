@@ -27,6 +27,8 @@ import numpy as np
 from skilang.runtime import contact
 from skilang.runtime.world import WorldInstance
 
+from skilang.shapes import Box
+
 ORIGIN, TOP, BOTTOM, CENTER, MOUTH, GRASP = "origin", "top", "bottom", "center", "mouth", "grasp"
 #: `ObjectGeometry.extra` key of a surface the other objects stand on: the scene adds no table.
 SUPPORTS = "supports"
@@ -65,6 +67,12 @@ class ObjectGeometry:
             have = ", ".join(sorted(self.anchors))
             raise KeyError(f"object '{owner}' has no anchor '{name}' (it has {have})")
         return point
+
+
+def box_size(world: WorldInstance, name: str, shape: Box) -> np.ndarray:
+    """The `size` (x, y, z; m) of object `name`: its value, else the default of the type's
+    declared shape (skilang/shapes.py), the one source the checker reads too."""
+    return world.vector(name, shape.size, np.array(shape.default, dtype=float))
 
 
 def box_geometry(size: np.ndarray, z0: float, free: bool, **anchors: np.ndarray) -> ObjectGeometry:

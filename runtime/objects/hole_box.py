@@ -1,9 +1,11 @@
 """`HoleBox`: a fixture, a box with a vertical round hole.
 
-Its `pose` is the centre of its top face, where the hole opens (anchor `mouth`); the hole runs
-down its z axis, `hole_depth` deep (the whole height when not given). The wall around the hole
-is a ring of boxes inside a frame of four boxes (MuJoCo collides convex shapes only); the region
-a tool should reach is the hole's axis, mouth to bottom.
+Its solid and its defaults are the declared shape `skilang.shapes.HOLE_BOX` (entry point
+`HoleBox` of `skilang.shapes`). Its `pose` is the centre of its top face, where the hole opens
+(anchor `mouth`); the hole runs down its z axis, `hole_depth` deep (the whole height when not
+given). The wall around the hole is a ring of boxes inside a frame of four boxes (MuJoCo
+collides convex shapes only); the region a tool should reach is the hole's axis, mouth to
+bottom.
 """
 
 from __future__ import annotations
@@ -18,21 +20,23 @@ from skilang.runtime.objects.base import (
     add_box,
     add_ring,
     box_geometry,
+    box_size,
     object_name,
 )
 from skilang.runtime.world import WorldInstance
 
-DEFAULT_SIZE = np.array([0.12, 0.12, 0.10])  # m
+from skilang.shapes import HOLE_BOX, HOLE_BOX_HOLE
+
 HOLE_SEGMENTS = 20
 
 
 class HoleBoxBuilder:
     def geometry(self, world: WorldInstance, name: str) -> ObjectGeometry:
-        size = world.vector(name, "size", DEFAULT_SIZE)
-        depth = min(world.scalar(name, "hole_depth", float(size[2])), float(size[2]))
+        size = box_size(world, name, HOLE_BOX)
+        depth = min(world.scalar(name, HOLE_BOX_HOLE.depth, float(size[2])), float(size[2]))
         g = box_geometry(size, -float(size[2]), free=False, **{MOUTH: np.zeros(3)})
         axis = (np.array([0.0, 0.0, -depth]), np.zeros(3))
-        radius = world.scalar(name, "hole_radius")
+        radius = world.scalar(name, HOLE_BOX_HOLE.radius)
         return ObjectGeometry(
             g.anchors, axis, g.bottom, extra={"hole_radius": radius, "hole_depth": depth}
         )
@@ -40,7 +44,7 @@ class HoleBoxBuilder:
     def build(
         self, body: mujoco.MjsBody, world: WorldInstance, name: str, geometry: ObjectGeometry
     ) -> None:
-        size = world.vector(name, "size", DEFAULT_SIZE)
+        size = box_size(world, name, HOLE_BOX)
         radius, depth = geometry.extra["hole_radius"], geometry.extra["hole_depth"]
         sx, sy = size[0] / 2, size[1] / 2
         ring = max(0.010, radius)  # radial thickness of the ring of wall segments

@@ -1,9 +1,11 @@
 """`Peg`: a free cylinder of `radius` and `length`, standing on its tip.
 
-Its `pose` is the centre of its bottom face (the tip that goes into a hole first), its z axis
-runs along the peg to the top face. A gripper closes on it `GRASP_BELOW_TOP` below its top
-(anchor `grasp`), so that most of the peg sticks out below the fingers. A peg the arm holds in
-the world facts with `tool "peg"` is mounted on the flange instead (runtime/tools.py).
+Its solid and its defaults are the declared shape `skilang.shapes.PEG` (entry point `Peg` of
+`skilang.shapes`). Its `pose` is the centre of its bottom face (the tip that goes into a hole
+first), its z axis runs along the peg to the top face. A gripper closes on it
+`GRASP_BELOW_TOP` below its top (anchor `grasp`), so that most of the peg sticks out below the
+fingers. A peg the arm holds in the world facts with `tool "peg"` is mounted on the flange
+instead (runtime/tools.py).
 """
 
 from __future__ import annotations
@@ -23,14 +25,19 @@ from skilang.runtime.objects.base import (
 )
 from skilang.runtime.world import WorldInstance
 
-DEFAULT_RADIUS, DEFAULT_LENGTH, DEFAULT_MASS = 0.005, 0.06, 0.05  # m, m, kg
+from skilang.shapes import PEG
+
+DEFAULT_MASS = 0.05  # kg
+#: The shape's defaults (m) under the names runtime/tools.py reads for the peg it mounts on the
+#: flange: the same values, not copies.
+DEFAULT_RADIUS, DEFAULT_LENGTH = PEG.radius_default, PEG.length_default
 GRASP_BELOW_TOP = 0.015  # m: the centre of the finger pads below the peg's top face
 
 
 class PegBuilder:
     def geometry(self, world: WorldInstance, name: str) -> ObjectGeometry:
-        r = world.scalar(name, "radius", DEFAULT_RADIUS)
-        length = world.scalar(name, "length", DEFAULT_LENGTH)
+        r = world.scalar(name, PEG.radius, PEG.radius_default)
+        length = world.scalar(name, PEG.length, PEG.length_default)
         grasp = max(length - GRASP_BELOW_TOP, length / 2)
         anchors = {
             ORIGIN: np.zeros(3),

@@ -1,8 +1,10 @@
 """`PushObject`: a free box pushed over the table.
 
-Its `pose` is the centre of its bottom face (the body's origin, so the recorded object position
-is the pose); its centre of mass sits `com_offset` from the box's geometric centre (an uneven
-weight distribution); `friction` is its sliding friction on the table.
+Its solid and its size's default are the declared shape `skilang.shapes.PUSH_OBJECT` (entry
+point `PushObject` of `skilang.shapes`). Its `pose` is the centre of its bottom face (the
+body's origin, so the recorded object position is the pose); its centre of mass sits
+`com_offset` from the box's geometric centre (an uneven weight distribution); `friction` is
+its sliding friction on the table.
 """
 
 from __future__ import annotations
@@ -15,24 +17,26 @@ from skilang.runtime.objects.base import (
     ObjectGeometry,
     add_box,
     box_geometry,
+    box_size,
     object_name,
     set_inertia,
 )
 from skilang.runtime.world import WorldInstance
 
-DEFAULT_SIZE = np.array([0.1, 0.1, 0.05])  # m
+from skilang.shapes import PUSH_OBJECT
+
 DEFAULT_MASS = 0.5  # kg
 DEFAULT_FRICTION = 0.5
 
 
 class PushObjectBuilder:
     def geometry(self, world: WorldInstance, name: str) -> ObjectGeometry:
-        return box_geometry(world.vector(name, "size", DEFAULT_SIZE), 0.0, free=True)
+        return box_geometry(box_size(world, name, PUSH_OBJECT), 0.0, free=True)
 
     def build(
         self, body: mujoco.MjsBody, world: WorldInstance, name: str, geometry: ObjectGeometry
     ) -> None:
-        sx, sy, sz = world.vector(name, "size", DEFAULT_SIZE)
+        sx, sy, sz = box_size(world, name, PUSH_OBJECT)
         mass = world.scalar(name, "mass", DEFAULT_MASS)
         com = geometry.anchor(CENTER) + world.vector(name, "com_offset", np.zeros(3))
         moments = (

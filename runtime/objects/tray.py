@@ -1,9 +1,10 @@
 """`Tray`: a fixture, a plate with a slot at each location placed on it.
 
-Its `pose` is the centre of its top face. Every location `relative_to` the tray whose `offset`
-lies on that face (|z| < 1 mm) is a slot: a collar of `slot_depth` around a circle of
-`slot_radius` standing on the plate, which keeps an object standing in it upright (a peg placed
-at the slot by its location fact stands on the plate inside the collar).
+Its solid and its defaults are the declared shape `skilang.shapes.TRAY` (entry point `Tray` of
+`skilang.shapes`). Its `pose` is the centre of its top face. Every location `relative_to` the
+tray whose `offset` lies on that face (|z| < 1 mm) is a slot: a collar of `slot_depth` around a
+circle of `slot_radius` standing on the plate, which keeps an object standing in it upright (a
+peg placed at the slot by its location fact stands on the plate inside the collar).
 """
 
 from __future__ import annotations
@@ -15,25 +16,25 @@ from skilang.runtime.objects.base import (
     add_box,
     add_ring,
     box_geometry,
+    box_size,
     object_name,
 )
 from skilang.runtime.world import WorldInstance
 
-DEFAULT_SIZE = np.array([0.30, 0.12, 0.03])  # m
-DEFAULT_SLOT_RADIUS, DEFAULT_SLOT_DEPTH = 0.007, 0.015  # m
+from skilang.shapes import TRAY, TRAY_SLOTS
+
 COLLAR = 0.004  # m: radial thickness of a slot's collar
-ON_FACE = 0.001  # m
 
 
 class TrayBuilder:
     def geometry(self, world: WorldInstance, name: str) -> ObjectGeometry:
-        size = world.vector(name, "size", DEFAULT_SIZE)
+        size = box_size(world, name, TRAY)
         return box_geometry(size, -float(size[2]), free=False)
 
     def build(
         self, body: mujoco.MjsBody, world: WorldInstance, name: str, geometry: ObjectGeometry
     ) -> None:
-        sx, sy, sz = world.vector(name, "size", DEFAULT_SIZE)
+        sx, sy, sz = box_size(world, name, TRAY)
         add_box(
             body,
             object_name(name, "plate"),
@@ -41,8 +42,8 @@ class TrayBuilder:
             (0, 0, -sz / 2),
             rgba=(0.45, 0.5, 0.55, 1.0),
         )
-        radius = world.scalar(name, "slot_radius", DEFAULT_SLOT_RADIUS)
-        depth = world.scalar(name, "slot_depth", DEFAULT_SLOT_DEPTH)
+        radius = world.scalar(name, TRAY_SLOTS.radius, TRAY_SLOTS.radius_default)
+        depth = world.scalar(name, TRAY_SLOTS.depth, TRAY_SLOTS.depth_default)
         for slot in slots(world, name):
             offset = world.vector(slot, "offset", np.zeros(3))
             add_ring(
@@ -64,7 +65,7 @@ def slots(world: WorldInstance, name: str) -> list[str]:
         o.name
         for o in world.objects.values()
         if o.props.get("relative_to") == name
-        and abs(float(world.vector(o.name, "offset", np.zeros(3))[2])) < ON_FACE
+        and abs(float(world.vector(o.name, "offset", np.zeros(3))[2])) < TRAY_SLOTS.on_face
     ]
 
 

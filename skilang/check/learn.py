@@ -8,6 +8,7 @@ from skilang.check.declarations import range_dimension
 from skilang.check.quantities import Ctx, to_si
 from skilang.check.scope import Scope
 from skilang.model import LearnSpec, Objective, OptimizerSpec, RewardTerm, SkillDef, SkillParameter
+from skilang.plugins import PluginError
 from skilang.schema import LEARN_SETTINGS, OPTIMIZERS, REWARD_TERMS, WEIGHT, ArgSpec
 from skilang.units import DIMENSIONLESS, NAMED_DIMS, si_dim, si_unit
 
@@ -131,7 +132,11 @@ def check_learn(
                 scope.bag.error("E201", "the optimiser is declared twice", file, o.span)
                 continue
             optimizer_seen = True
-            schema = OPTIMIZERS.get(o.name.text)
+            try:
+                schema = OPTIMIZERS.get(o.name.text)
+            except PluginError as exc:
+                _broken_plugin(scope, file, o.name, "optimiser", exc)
+                continue
             if schema is None:
                 scope.bag.error(
                     "E703",
@@ -239,6 +244,18 @@ def _requirement(scope: Scope, file: str, r: ast.Requirement) -> float | None:
     return fraction if ok else None
 
 
+def _broken_plugin(scope: Scope, file: str, name: ast.Name, what: str, exc: PluginError) -> None:
+    """E313: the installed plug-in a name refers to cannot be loaded (it cannot be imported, is
+    not what its family needs, or two distributions claim the name); `exc` says which and why."""
+    scope.bag.error(
+        "E313",
+        f"the {what} '{name.text}' cannot be loaded: {exc.message}",
+        file,
+        name.span,
+        f"fix or uninstall the distribution that provides it (entry-point group '{exc.group}')",
+    )
+
+
 def _objective(scope: Scope, ctx: Ctx, obj: ast.ObjectiveDecl) -> Objective | None:
     if not obj.terms:
         scope.bag.error(
@@ -247,7 +264,11 @@ def _objective(scope: Scope, ctx: Ctx, obj: ast.ObjectiveDecl) -> Objective | No
         return None
     terms: list[RewardTerm] = []
     for t in obj.terms:
-        schema = REWARD_TERMS.get(t.name.text)
+        try:
+            schema = REWARD_TERMS.get(t.name.text)
+        except PluginError as exc:
+            _broken_plugin(scope, ctx.file, t.name, "reward term", exc)
+            continue
         if schema is None:
             scope.bag.error(
                 "E701",

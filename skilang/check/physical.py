@@ -1,8 +1,10 @@
 """Physical sense of the world at the start: where things are, whether they collide, whether
 parts fit where the task puts them.
 
-From the checked world objects, facts, goal and randomisation, and the data of
-`skilang.check.geometry` (no runtime, no plug-in code):
+From the checked world objects, facts, goal and randomisation, the bounds of
+`skilang.check.geometry` and the data the plug-ins declare (no runtime code): the shapes of the
+object types (`skilang.shapes`, looked up along the type hierarchy as the runtime picks
+builders) and the fixed volumes of the robot models (`skilang.robot_volumes`):
 
 - every placed object lies within `WORKSPACE_RADIUS` of the robot base (E621);
 - every simulated solid lies above the floor (E620), overlaps no part of the robot that is
@@ -11,7 +13,10 @@ From the checked world objects, facts, goal and randomisation, and the data of
 - a solid the facts or the goal put into a hole or a slot fits it: its cross-section's
   circumradius is below the hole's radius (E624);
 - a randomisation that can draw a world where one of these fails is warned about (W106): the
-  nominal world must be possible, a randomised one should be.
+  nominal world must be possible, a randomised one should be;
+- a declared shape or fixed volumes that cannot be loaded (broken, not what the family needs,
+  claimed by two distributions) is E313, at the first object that uses it; its objects are
+  then checked as their poses, a robot without its volumes is not checked against them.
 
 The world is placed as the runtime places it (runtime/world.py): an object's own `pose`, else
 its `position` (and `orientation`), else its `offset` in the frame of the object it is
@@ -31,19 +36,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
 from skilang import ast
-from skilang.check.geometry import (
-    DEFAULT_ROBOT,
-    FLOOR_Z,
-    PENETRATION,
-    ROBOT_VOLUMES,
-    SHAPES,
-    UNCLIPPED_SIGMAS,
-    WORKSPACE_RADIUS,
-    Box,
-    Cylinder,
-    FixedVolume,
-    Shape,
-)
+from skilang.check.geometry import FLOOR_Z, PENETRATION, UNCLIPPED_SIGMAS, WORKSPACE_RADIUS
 from skilang.check.randomize import nominal_component
 from skilang.check.scope import Scope
 from skilang.check.world import POSITION_PROPERTIES, RELATIVE_TO
@@ -58,12 +51,18 @@ from skilang.model import (
     VectorValue,
     WorldObject,
 )
-from skilang.schema import plugin_names
+from skilang.plugins import (
+    OBJECT_PLUGINS,
+    ROBOT_PLUGINS,
+    ROBOT_VOLUME_PLUGINS,
+    SHAPE_PLUGINS,
+    PluginError,
+)
+from skilang.shapes import Box, Cylinder, FixedVolume, Shape
 
 Vec = tuple[float, float, float]
 Mat = tuple[Vec, Vec, Vec]  # rows
 
-OBJECTS_GROUP = "skilang.objects"
 IDENTITY: Mat = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 ZERO: Vec = (0.0, 0.0, 0.0)
 #: Sides of the prisms inscribed in cylinders (inside them: an overlap found is certain).
@@ -267,13 +266,17 @@ class _Context:
     scope: Scope
     objects: dict[str, WorldObject]
     ranges: dict[tuple[str, str, int | None], Range]
+    #: the types with an object builder and those with a declared shape (metadata only)
     builder_types: frozenset[str]
+    shape_types: frozenset[str]
     shape_of_type: dict[str, tuple[str, Shape | None] | None] = field(default_factory=dict)
     tool_of_type: dict[str, bool] = field(default_factory=dict)
     defaults: dict[tuple[str, str], PropertyValue | None] = field(default_factory=dict)
-    #: the objects whose type has a builder (the simulated ones)
+    #: the objects whose type has a builder or a shape (the simulated ones)
     simulated: set[str] = field(default_factory=set)
     placeable_type: dict[str, bool] = field(default_factory=dict)
+    #: the declared shapes that could not be loaded, by their entry point's name (E313)
+    shape_errors: dict[str, PluginError] = field(default_factory=dict)
 
     # -- values ------------------------------------------------------------------------------
 
@@ -348,20 +351,32 @@ class _Context:
     # -- shapes ------------------------------------------------------------------------------
 
     def shape(self, type_name: str) -> tuple[str, Shape | None] | None:
-        """The builder the runtime uses for objects of the type (its own or its nearest
-        ancestor's, among the installed ones) and its solid (None: a builder whose geometry
-        the checker does not know; the object is then its pose). None: no builder, not
-        simulated."""
+        """The nearest type up the hierarchy (the type itself first) with an installed builder
+        or a declared shape, as the runtime picks builders, and that type's shape (None: a
+        builder whose geometry is not declared, or a shape that cannot be loaded; the object
+        is then its pose). None: neither anywhere up the hierarchy, not simulated."""
         if type_name in self.shape_of_type:
             return self.shape_of_type[type_name]
         found: tuple[str, Shape | None] | None = None
         if type_name in self.scope.types and not self.scope.has_broken_ancestor(type_name):
             for t in self.scope.ancestors(type_name):
+                if t in self.shape_types:
+                    found = (t, self._load_shape(t))
+                    break
                 if t in self.builder_types:
-                    found = (t, SHAPES.get(t))
+                    found = (t, None)  # the builder's own geometry, which the checker lacks
                     break
         self.shape_of_type[type_name] = found
         return found
+
+    def _load_shape(self, name: str) -> Shape | None:
+        """The shape declared as `name` (imports its module, data only), None when it cannot
+        be loaded (the error is kept for E313)."""
+        try:
+            return SHAPE_PLUGINS.load(name)
+        except PluginError as exc:
+            self.shape_errors[name] = exc
+            return None
 
 
 def _ranges(
@@ -695,13 +710,17 @@ def check_physical(
     randomisation can draw that it cannot be. See the module docstring."""
     if not root.worlds:
         return
-    ctx = _Context(scope, {}, {}, frozenset(plugin_names(OBJECTS_GROUP)))
+    ctx = _Context(
+        scope, {}, {}, frozenset(OBJECT_PLUGINS.names()), frozenset(SHAPE_PLUGINS.names())
+    )
     types = {o.type for o in objects}
     shaped = any(ctx.shape(t) is not None for t in types)
     if not shaped and not any(ctx.placeable(t) for t in types):
         return  # nothing has a place or a shape (a planning domain): nothing to check
     world = ctx.objects = {o.name: o for o in objects}
     ctx.simulated = {o.name for o in objects if ctx.shape(o.type) is not None}
+    if ctx.shape_errors:  # every type's shape is looked up by now
+        _report_shape_errors(ctx, objects)
     blocks = [(b, root.path) for b in root.randomize]
     ctx.ranges = _ranges(scope, blocks, randomization, world)
     fact_nodes = [a for w in root.worlds for a in w.facts]
@@ -746,6 +765,29 @@ def check_physical(
         if found is not None and found[1] is not None and o.name not in broken:
             _check_hole_depth(ctx, o, found[1])
     _check_fits(ctx, root, fluents, placed)
+
+
+def _report_shape_errors(ctx: _Context, objects: list[WorldObject]) -> None:
+    """E313 for each declared shape that cannot be loaded, at the type of the first object
+    (in declaration order) that uses it: once, not per object."""
+    reported: set[str] = set()
+    for o in objects:
+        found = ctx.shape(o.type)
+        if found is None or found[0] not in ctx.shape_errors or found[0] in reported:
+            continue
+        decl = ctx.scope.objects.get(o.name)
+        if decl is None:
+            continue
+        reported.add(found[0])
+        exc = ctx.shape_errors[found[0]]
+        ctx.scope.bag.error(
+            "E313",
+            f"the shape of '{found[0]}' cannot be loaded: {exc.message}",
+            decl.file,
+            decl.node.type.span,
+            f"the objects of '{o.type}' are checked as their poses (points) until it is fixed; "
+            f"shapes are the entry points of the group '{exc.group}'",
+        )
 
 
 def _location_facts(
@@ -901,11 +943,12 @@ def _describe(shape: Shape) -> str:
     return f"a box, its pose the centre of its {shape.origin} face"
 
 
-def _robot_models(ctx: _Context) -> list[str]:
-    """The robot models of the cell: those the world's objects name (`Robot { model ... }`),
-    else the runtime's default when an object has a tool (an arm without a robot)."""
-    named: list[str] = []
-    arm = False
+def _robot_models(ctx: _Context) -> dict[str, tuple[str, ast.Span]]:
+    """The robot models of the cell, each with where the task first names it: those the
+    world's objects name (`Robot { model ... }`, at the value), else the robots family's
+    default when an object has a tool (an arm without a robot, at the arm's name)."""
+    named: dict[str, tuple[str, ast.Span]] = {}
+    arm: str | None = None  # the first object with a tool
     kinds: dict[str, list[str]] = {}  # type -> its properties naming a robot model
     for o in ctx.objects.values():
         props = kinds.get(o.type)
@@ -915,14 +958,46 @@ def _robot_models(ctx: _Context) -> list[str]:
                 for p in ctx.scope.property_names(o.type)
                 if (spec := ctx.scope.property_spec(o.type, p)) is not None and spec.kind == "robot"
             ]
-            arm = arm or ctx.has_tool(o.type)
+        if arm is None and ctx.has_tool(o.type):
+            arm = o.name
         for prop in props:
             v = o.properties.get(prop)
-            if isinstance(v, StringValue):
-                named.append(v.value)
-    if not named and arm:
-        named.append(DEFAULT_ROBOT)
-    return list(dict.fromkeys(named))
+            if isinstance(v, StringValue) and v.value not in named:
+                named[v.value] = _where(ctx, o.name, prop)
+    default = ROBOT_PLUGINS.default
+    if not named and arm is not None and default is not None:
+        named[default] = _where(ctx, arm, None)
+    return named
+
+
+def _where(ctx: _Context, name: str, prop: str | None) -> tuple[str, ast.Span]:
+    """Where the value of `prop` of object `name` is written, else the object's name."""
+    found = _assign(ctx.scope, name, prop) if prop is not None else None
+    if found is not None:
+        return found[0], found[1].value.span
+    decl = ctx.scope.objects.get(name)
+    return (decl.file, decl.node.name.span) if decl is not None else ("", ast.Span())
+
+
+def _robot_volumes(
+    ctx: _Context, model: str, where: tuple[str, ast.Span]
+) -> tuple[FixedVolume, ...]:
+    """The fixed volumes the robot model declares (none: no entry), E313 for an entry that
+    cannot be loaded (the robot is then not checked against them)."""
+    if model not in ROBOT_VOLUME_PLUGINS:
+        return ()
+    try:
+        return ROBOT_VOLUME_PLUGINS.load(model)
+    except PluginError as exc:
+        ctx.scope.bag.error(
+            "E313",
+            f"the fixed volumes of the robot '{model}' cannot be loaded: {exc.message}",
+            where[0],
+            where[1],
+            "the objects are not checked against the robot's fixed parts until it is fixed; "
+            f"fixed volumes are the entry points of the group '{exc.group}'",
+        )
+        return ()
 
 
 def _volume_piece(v: FixedVolume) -> Convex:
@@ -934,8 +1009,8 @@ def _check_robot(ctx: _Context, solids: list[Solid]) -> None:
     base, welded to the world; the runtime's start check sees only the moving links)."""
     if not solids:
         return
-    for model in _robot_models(ctx):
-        for volume in ROBOT_VOLUMES.get(model, ()):
+    for model, where in _robot_models(ctx).items():
+        for volume in _robot_volumes(ctx, model, where):
             piece = _volume_piece(volume)
             box = piece.bounds()
             for s in solids:
