@@ -247,8 +247,14 @@ def _cmd_fmt(args: argparse.Namespace) -> int:
         if args.check:
             print(f"would reformat {path}")
         else:
-            with open(path, "w", encoding="utf-8", newline="") as fh:
-                fh.write(formatted)
+            from skilang.fileio import atomic_write, error_text
+
+            try:  # all at once: a full disk must not leave the task file cut short
+                atomic_write(path, formatted.encode("utf-8"))
+            except OSError as exc:
+                print(f"error: {error_text(exc)} (left as it was)", file=sys.stderr)
+                failed = True
+                continue
             print(f"formatted {path}")
     return 1 if failed or (args.check and unformatted) else 0
 

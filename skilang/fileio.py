@@ -12,7 +12,8 @@ naming its file.
 - Their errors are OSErrors whose `filename` is the output (what `error_text` prints:
   `runs/x/validation-known.json: No space left on device`).
 
-A symbolic link as an output is followed: the file it points to is replaced, the link stays.
+A symbolic link as an output is followed: the file it points to is replaced, the link stays;
+a replaced file keeps its permissions.
 
 Light: the standard library only (the compiler imports it).
 """
@@ -95,8 +96,14 @@ def temporary_name(target: Path) -> Path:
 
 def _tmp_for(target: Path, keep_suffix: bool = False) -> tuple[Path, int]:
     """A temporary file beside `target`, created exclusively and opened for writing: (its
-    path, the descriptor). `.NAME.<random>.tmp`, or `.STEM.<random>SUFFIX` (`keep_suffix`)."""
+    path, the descriptor). `.NAME.<random>.tmp`, or `.STEM.<random>SUFFIX` (`keep_suffix`).
+    It gets the permissions of the `target` it replaces (a file kept private stays so)."""
     import secrets
+
+    try:
+        mode: int | None = stat.S_IMODE(os.stat(target).st_mode)
+    except OSError:
+        mode = None
 
     for _ in range(100):
         token = secrets.token_hex(4)
@@ -110,6 +117,9 @@ def _tmp_for(target: Path, keep_suffix: bool = False) -> tuple[Path, int]:
             continue
         except OSError as exc:
             raise _named(exc, target) from None
+        if mode is not None:
+            with contextlib.suppress(OSError):  # another owner's mode may not be ours to set
+                os.fchmod(fd, mode)
         return tmp, fd
     raise FileExistsError(errno.EEXIST, "no free temporary name beside it", str(target))
 

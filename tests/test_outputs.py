@@ -129,6 +129,33 @@ def test_a_link_is_followed_and_kept(tmp_path: Path) -> None:
     assert link.is_symlink() and target.read_text() == "new"
 
 
+def test_a_replaced_file_keeps_its_permissions(tmp_path: Path) -> None:
+    path = tmp_path / "private.json"
+    path.write_text("old")
+    path.chmod(0o600)
+    atomic_write(path, b"new")
+    assert path.read_text() == "new" and (path.stat().st_mode & 0o777) == 0o600
+
+
+def test_fmt_on_a_full_disk_leaves_the_task_file_whole(tmp_path: Path) -> None:
+    """`fmt` rewrote the task in place (open "w", then write): a full disk cut it short."""
+    with _full_tmpfs(tmp_path / "disk") as disk:
+        task = disk / "push.sk"
+        original = Path(PUSH).read_text().replace("\n", "\n\n", 40)  # unformatted
+        os.unlink(disk / ".filler")
+        task.write_text(original)
+        fd = os.open(disk / ".filler", os.O_WRONLY | os.O_CREAT)
+        with contextlib.suppress(OSError):
+            while True:
+                os.write(fd, b"\0" * 4096)
+        os.close(fd)
+        r = _skilang("fmt", str(task))
+        assert r.returncode == 1 and "Traceback" not in r.stderr
+        assert r.stderr.strip() == f"error: {task}: No space left on device (left as it was)"
+        assert task.read_text() == original
+        assert sorted(os.listdir(disk)) == [".filler", "push.sk"]
+
+
 def test_a_validation_on_a_full_disk_names_its_file(tmp_path: Path) -> None:
     """What `validate` printed as `[Errno 28] No space left on device`, on a real full disk."""
     with _full_tmpfs(tmp_path / "disk") as disk:
