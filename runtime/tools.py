@@ -23,11 +23,11 @@ from typing import Protocol
 import mujoco
 import numpy as np
 from skilang.runtime import contact
-from skilang.runtime.objects import peg as peg_object
 from skilang.runtime.world import WorldInstance
 
 from skilang.model import TaskModel
 from skilang.plugins import TOOL_PLUGINS
+from skilang.shapes import PEG
 
 #: Where the flange sits on the mount body: 45 mm along link 7's z axis (m).
 FLANGE_Z = 0.045
@@ -85,8 +85,8 @@ def peg(mount: mujoco.MjsBody, task: TaskModel, world: WorldInstance, arm: str) 
     pegs = [h for h in held if (o := task.object(h)) is not None and task.is_subtype(o.type, "Peg")]
     if not pegs:
         return MountedTool(0.0)
-    radius = world.scalar(pegs[0], "radius", peg_object.DEFAULT_RADIUS)
-    length = world.scalar(pegs[0], "length", peg_object.DEFAULT_LENGTH)
+    radius = world.scalar(pegs[0], PEG.radius, PEG.radius_default)
+    length = world.scalar(pegs[0], PEG.length, PEG.length_default)
     g = mount.add_geom()
     g.name = TOOL_GEOM
     g.type = mujoco.mjtGeom.mjGEOM_CYLINDER

@@ -28,9 +28,6 @@ from skilang.runtime.world import WorldInstance
 from skilang.shapes import PEG
 
 DEFAULT_MASS = 0.05  # kg
-#: The shape's defaults (m) under the names runtime/tools.py reads for the peg it mounts on the
-#: flange: the same values, not copies.
-DEFAULT_RADIUS, DEFAULT_LENGTH = PEG.radius_default, PEG.length_default
 GRASP_BELOW_TOP = 0.015  # m: the centre of the finger pads below the peg's top face
 
 
