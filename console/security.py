@@ -219,9 +219,9 @@ class GuardMiddleware:
                 and (in_cookie is None or not self.guard.token_matches(in_cookie))
             )
         if method not in SAFE_METHODS:
-            why = _cross_origin(headers, host or "")
-            if why is not None:
-                await _refuse(scope, send, 403, "origin", f"origin: {why}")
+            cross = _cross_origin(headers, host or "")
+            if cross is not None:
+                await _refuse(scope, send, 403, "origin", f"origin: {cross}")
                 return
             kind = headers.get("content-type", "").split(";")[0].strip().lower()
             if kind != "application/json":
