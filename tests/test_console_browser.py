@@ -447,5 +447,8 @@ def test_a_record_whose_task_is_gone_shows_its_scenario_absent(
         browser.get(with_token + f"#/run/elsewhere/run-0::{tab}")
         why = wait_for(browser, "document.querySelector('[data-absent]')?.textContent", 60)
         assert "scenario.json: absent from the record" in why and "is not found" in why
-        assert "400 evaluations are recorded" in browser.find_element("id", "absent").text
-        assert browser.find_element("id", "run-state").text == "done"
+        # read in the page in one go: the view re-renders as it polls the record
+        absent = wait_for(browser, "document.getElementById('absent')?.textContent", 60)
+        assert "400 evaluations are recorded" in absent
+        state = wait_for(browser, "document.getElementById('run-state')?.textContent", 60)
+        assert state == "done"
