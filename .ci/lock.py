@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parent.parent
 LOCK = ROOT / "requirements.lock"
 PROJECT = "skilang"
 HEADER = """\
-# The pinned install of skilang with its `dev` extra: `pip install -c requirements.lock -e '.[dev]'`.
+# The pinned install of skilang with its `dev` extra: pip install -c requirements.lock -e '.[dev]'
 # Written by `python .ci/lock.py --update` (a fresh resolve by pip, {python} on {platform});
 # `python .ci/lock.py --drift` shows what a fresh resolve would change. Do not edit by hand.
 """
