@@ -24,6 +24,7 @@ from typing import Any
 
 from skilang.diagnostics import printable, shortened
 from skilang.fileio import check_output
+from skilang.plugins import PluginError
 from skilang.schema import LEARN_SETTINGS, OPTIMIZERS, ArgSpec
 
 _INT = re.compile(r"[+-]?[0-9]+")
@@ -222,7 +223,12 @@ def optimizer_options(text: str) -> dict[str, Any]:
     """`KEY=VALUE[,KEY=VALUE...]`: options of the optimiser back ends (docs/learning.md),
     whole numbers read as such (`initial_samples=20,sampler=gp`). A key no back end has is
     refused here; the chosen back end checks its own when the run starts."""
-    known = {key: spec for t in OPTIMIZERS.values() for key, spec in t.args.items()}
+    known: dict[str, ArgSpec] = {}
+    for name in OPTIMIZERS:
+        try:
+            known.update(OPTIMIZERS[name].args)
+        except PluginError:
+            continue  # an installed back end that cannot load is reported if it is chosen
     out: dict[str, Any] = {}
     for item in text.split(","):
         key, sep, value = (part.strip() for part in item.partition("="))

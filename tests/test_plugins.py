@@ -664,3 +664,25 @@ def test_a_reward_term_registered_in_code_is_computed() -> None:
         assert values.tail == 2.0 and values.steps.sum() == 6.0
     with pytest.raises(RewardError, match="unknown reward term 'constant'"):
         compute(view, RewardTerm(name="constant"))
+
+
+def test_a_broken_installed_optimiser_is_an_error_not_a_traceback(tmp_path: Path) -> None:
+    """An installed back end that cannot be imported: `learn` names it and stops; the other
+    back ends' options still parse, and `check` reports it at the task's optimiser line."""
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "broken_opt.py").write_text("raise ImportError('a missing dependency')\n")
+    _distribution(site, "broken-opt", "skilang.optimizers", {"broken": "broken_opt:BACKEND"})
+    task = tmp_path / "peg.sk"
+    text = (ROOT / "tasks" / "peg_in_hole.sk").read_text()
+    task.write_text(text)
+    r = _skilang(site, "learn", str(task), "--optimizer", "broken", "--evaluations", "1")
+    assert r.returncode != 0 and "Traceback" not in r.stderr, r.stderr
+    assert "broken" in r.stderr and "cannot be imported" in r.stderr, r.stderr
+    assert not list(tmp_path.glob("runs")), "nothing is written for a back end that cannot load"
+    r = _skilang(site, "learn", str(task), "--options", "initial_samples=2", "--help")
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    broken_block = text.replace("learn {", "learn {\n    optimizer broken", 1)
+    task.write_text(broken_block)
+    r = _skilang(site, "check", str(task))
+    assert "Traceback" not in r.stderr and "error[E313]" in r.stdout + r.stderr, r.stdout

@@ -62,6 +62,7 @@ from skilang.runtime.runner import RunError, check_runnable
 from skilang.compiler import OUTPUT_FILES, CompileResult, compile_file, write_outputs
 from skilang.fileio import error_text
 from skilang.frontend import task_hash
+from skilang.plugins import PluginError
 from skilang.scenario import Scenario
 from skilang.schema import OPTIMIZERS, ArgSpec
 
@@ -176,6 +177,8 @@ def accepted_options(name: str) -> dict[str, ArgSpec]:
     every back end shares. LearnError for an unknown back end."""
     try:
         return {**OPTIMIZERS["default"].args, **OPTIMIZERS[resolve(name)].args}
+    except PluginError as exc:  # installed, but it cannot be loaded: the message names it
+        raise LearnError(str(exc)) from None
     except KeyError:
         known = ", ".join(n for n in OPTIMIZERS if n != "default")
         raise LearnError(f"unknown optimiser '{name}' (one of {known})") from None
