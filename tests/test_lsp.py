@@ -135,7 +135,8 @@ def test_language_server_over_stdio(tmp_path: Path) -> None:
 
 
 def test_hover_on_a_skill_shows_signature_conditions_and_parameters() -> None:
-    from skilang.lsp import Document, _index, completions, hover_text
+    from skilang.lsp import Document, completions, hover_text
+    from skilang.lsp.documents import _index
 
     text = TASK.read_text()
     result = check_file(str(TASK), text)

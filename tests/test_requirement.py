@@ -215,7 +215,8 @@ def test_a_requirement_without_a_value_is_a_syntax_error(tmp_path: Path) -> None
 
 
 def test_completion_in_the_learn_block_offers_require_and_success(tmp_path: Path) -> None:
-    from skilang.lsp import Document, _index, completions
+    from skilang.lsp import Document, completions
+    from skilang.lsp.documents import _index
 
     text = TASK % "    "
     path = str(tmp_path / "task.sk")
