@@ -50,11 +50,11 @@ class SobolBackend:
         {"skip": ArgSpec("int", 0, minimum=0, maximum=1024, doc="points of it to skip")},
     )
 
-    def create(self, space, n_objectives, seed, options, *, budget, workers, workdir):
+    def create(self, run):
         from myplug.sobol import SobolOptimizer
 
         return SobolOptimizer(
-            space, n_objectives, seed, int(options["initial_samples"]), int(options["skip"])
+            run.space, run.n_objectives, run.seed, run.initial_samples, int(run.options["skip"])
         )
 
 
@@ -622,7 +622,7 @@ def test_an_optimiser_registered_in_code_is_checked_and_made(tmp_path: Path) -> 
     from skilang.compiler import compile_file
 
     spec = TermSpec("mine", "random search under another name", {"n": ArgSpec("int", 1, minimum=1)})
-    made = Backend(spec, lambda space, k, seed, options, **_: RandomOptimizer(space, k, seed, 2))
+    made = Backend(spec, lambda run: RandomOptimizer(run.space, run.n_objectives, run.seed, 2))
     compiled = compile_file(str(ROOT / "tasks" / "peg_in_hole.sk"))
     assert compiled.scenario is not None
     space = SearchSpace(compiled.scenario.parameters)
@@ -637,7 +637,7 @@ def test_an_optimiser_registered_in_code_is_checked_and_made(tmp_path: Path) -> 
     assert "mine" not in BACKENDS
     with pytest.raises(OptimizerError, match="unknown optimizer 'mine'"):
         make_optimizer("mine", {}, space, 2, 0, budget=4, workers=1)
-    nothing = Backend(TermSpec("none", ""), lambda *args, **kwargs: None)
+    nothing = Backend(TermSpec("none", ""), lambda run: None)
     with (
         plugins.OPTIMIZER_PLUGINS.registered_as("none", nothing),
         pytest.raises(OptimizerError, match="made None, not a"),

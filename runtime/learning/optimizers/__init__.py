@@ -21,6 +21,7 @@ from skilang.runtime.learning.optimizers.base import (
     Optimizer,
     OptimizerBackend,
     OptimizerError,
+    OptimizerRun,
     Suggestion,
     Violation,
 )
@@ -117,7 +118,7 @@ def make_optimizer(
     except PluginError as exc:
         raise OptimizerError(str(exc)) from exc
     optimizer = backend.create(
-        space, n_objectives, seed, opts, budget=budget, workers=workers, workdir=workdir
+        OptimizerRun(space, n_objectives, seed, opts, budget, workers, workdir)
     )
     if not isinstance(optimizer, Optimizer):
         raise OptimizerError(
@@ -137,6 +138,7 @@ __all__ = [
     "Optimizer",
     "OptimizerBackend",
     "OptimizerError",
+    "OptimizerRun",
     "Suggestion",
     "Violation",
     "check_options",

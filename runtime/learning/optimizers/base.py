@@ -157,50 +157,48 @@ class Optimizer(abc.ABC):
         result is, or None)."""
 
 
+@dataclass(frozen=True)
+class OptimizerRun:
+    """What a back end makes the optimiser of one learning run from.
+
+    `space`: the learnable parameters; `n_objectives`: losses per result; `seed`: the run's
+    seed (same seed, same suggestions); `options`: the checked options with their defaults
+    filled in (`initial_samples` included); `budget`: the run's evaluations; `workers`: its
+    parallel evaluations; `workdir`: a folder the back end may keep files in (None: none)."""
+
+    space: SearchSpace
+    n_objectives: int
+    seed: int
+    options: dict[str, Any]
+    budget: int
+    workers: int
+    workdir: Path | None = None
+
+    @property
+    def initial_samples(self) -> int:
+        return int(self.options["initial_samples"])
+
+
 class OptimizerBackend(Protocol):
     """What an entry point of the group `skilang.optimizers` names.
 
     `spec`: the back end's name (the entry point's), what it is and its options (kinds,
     defaults, bounds: what the checker holds a learn block to, and `check_options` the command
-    line and run.json). `create` makes the optimiser of one run: `options` are the checked
-    options with their defaults filled in (`initial_samples` included), `budget` the run's
-    evaluations, `workers` its parallel evaluations, `workdir` a folder it may keep files in.
-    The module the entry point names is imported by the checker to read `spec` (when a task
-    names the back end), so it should import the runtime only inside `create`."""
+    line and run.json). `create(run)` makes the optimiser of one run (`OptimizerRun`). The
+    module the entry point names is imported by the checker to read `spec` (when a task names
+    the back end), so it should import the runtime only inside `create`."""
 
     spec: TermSpec
 
-    def create(
-        self,
-        space: SearchSpace,
-        n_objectives: int,
-        seed: int,
-        options: dict[str, Any],
-        *,
-        budget: int,
-        workers: int,
-        workdir: Path | None,
-    ) -> Optimizer: ...
+    def create(self, run: OptimizerRun) -> Optimizer: ...
 
 
 @dataclass(frozen=True)
 class Backend:
-    """An `OptimizerBackend` of a schema and a function with `create`'s signature."""
+    """An `OptimizerBackend` of a schema and a function of the run."""
 
     spec: TermSpec
-    make: Callable[..., Optimizer]
+    make: Callable[[OptimizerRun], Optimizer]
 
-    def create(
-        self,
-        space: SearchSpace,
-        n_objectives: int,
-        seed: int,
-        options: dict[str, Any],
-        *,
-        budget: int,
-        workers: int,
-        workdir: Path | None,
-    ) -> Optimizer:
-        return self.make(
-            space, n_objectives, seed, options, budget=budget, workers=workers, workdir=workdir
-        )
+    def create(self, run: OptimizerRun) -> Optimizer:
+        return self.make(run)

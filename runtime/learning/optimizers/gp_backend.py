@@ -42,8 +42,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.stats import norm, qmc
@@ -51,6 +50,7 @@ from skilang.runtime.learning.optimizers.base import (
     Backend,
     Losses,
     Optimizer,
+    OptimizerRun,
     Suggestion,
     Violation,
     derived_seed,
@@ -328,23 +328,14 @@ class GaussianProcessOptimizer(Optimizer):
         return (best - mu) * norm.cdf(z) + sigma * norm.pdf(z)
 
 
-def _create(
-    space: SearchSpace,
-    n_objectives: int,
-    seed: int,
-    options: dict[str, Any],
-    *,
-    budget: int,
-    workers: int,
-    workdir: Path | None,
-) -> GaussianProcessOptimizer:
+def _create(run: OptimizerRun) -> GaussianProcessOptimizer:
     return GaussianProcessOptimizer(
-        space,
-        n_objectives,
-        seed,
-        int(options["initial_samples"]),
-        candidates=int(options["candidates"]),
-        acquisition=str(options["acquisition"]),
+        run.space,
+        run.n_objectives,
+        run.seed,
+        run.initial_samples,
+        candidates=int(run.options["candidates"]),
+        acquisition=str(run.options["acquisition"]),
     )
 
 

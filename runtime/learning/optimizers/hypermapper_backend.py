@@ -52,6 +52,7 @@ from skilang.runtime.learning.optimizers.base import (
     Losses,
     Optimizer,
     OptimizerError,
+    OptimizerRun,
     Suggestion,
     Violation,
 )
@@ -378,27 +379,18 @@ class HyperMapperOptimizer(Optimizer):
             self._tmp.cleanup()
 
 
-def _create(
-    space: SearchSpace,
-    n_objectives: int,
-    seed: int,
-    options: dict[str, Any],
-    *,
-    budget: int,
-    workers: int,
-    workdir: Path | None,
-) -> HyperMapperOptimizer:
+def _create(run: OptimizerRun) -> HyperMapperOptimizer:
     return HyperMapperOptimizer(
-        space,
-        n_objectives,
-        seed,
-        int(options["initial_samples"]),
-        budget=budget,
-        batch=workers,
-        model=str(options["model"]),
-        local_search_starting_points=int(options["local_search_starting_points"]),
-        local_search_random_points=int(options["local_search_random_points"]),
-        workdir=workdir,
+        run.space,
+        run.n_objectives,
+        run.seed,
+        run.initial_samples,
+        budget=run.budget,
+        batch=run.workers,
+        model=str(run.options["model"]),
+        local_search_starting_points=int(run.options["local_search_starting_points"]),
+        local_search_random_points=int(run.options["local_search_random_points"]),
+        workdir=run.workdir,
     )
 
 

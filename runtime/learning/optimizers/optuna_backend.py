@@ -22,7 +22,6 @@ results, suggests what the uninterrupted one would have from the same results.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
 import optuna
@@ -37,6 +36,7 @@ from skilang.runtime.learning.optimizers.base import (
     Losses,
     Optimizer,
     OptimizerError,
+    OptimizerRun,
     Suggestion,
     Violation,
     derived_seed,
@@ -151,18 +151,13 @@ class OptunaOptimizer(Optimizer):
         )
 
 
-def _create(
-    space: SearchSpace,
-    n_objectives: int,
-    seed: int,
-    options: dict[str, Any],
-    *,
-    budget: int,
-    workers: int,
-    workdir: Path | None,
-) -> OptunaOptimizer:
+def _create(run: OptimizerRun) -> OptunaOptimizer:
     return OptunaOptimizer(
-        space, n_objectives, seed, int(options["initial_samples"]), sampler=str(options["sampler"])
+        run.space,
+        run.n_objectives,
+        run.seed,
+        run.initial_samples,
+        sampler=str(run.options["sampler"]),
     )
 
 

@@ -6,14 +6,12 @@ is measured against."""
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Any
-
 import numpy as np
 from skilang.runtime.learning.optimizers.base import (
     Backend,
     Losses,
     Optimizer,
+    OptimizerRun,
     Suggestion,
     Violation,
 )
@@ -72,17 +70,8 @@ class RandomOptimizer(Optimizer):
         return out
 
 
-def _create(
-    space: SearchSpace,
-    n_objectives: int,
-    seed: int,
-    options: dict[str, Any],
-    *,
-    budget: int,
-    workers: int,
-    workdir: Path | None,
-) -> RandomOptimizer:
-    return RandomOptimizer(space, n_objectives, seed, int(options["initial_samples"]))
+def _create(run: OptimizerRun) -> RandomOptimizer:
+    return RandomOptimizer(run.space, run.n_objectives, run.seed, run.initial_samples)
 
 
 #: The entry point `random` of the group `skilang.optimizers` (its options: skilang.schema).
