@@ -133,20 +133,31 @@ def check_bounds(
     """Reports (E310) the first value outside the property's bounds; True when all are in."""
     if spec.bounds is None or spec.dimension is None:
         return True
-    for i, (v, span) in enumerate(zip(values, spans, strict=True)):
-        if not spec.bounds.contains(v):
-            unit = si_unit(NAMED_DIMS[spec.dimension])
-            where = f" (component {i + 1})" if spec.size is not None else ""
-            got = f"{v:.12g}" + ("" if unit == "1" else f" {unit}")
-            scope.bag.error(
-                "E310",
-                f"{what}{where} must be {spec.bounds.text(unit)}, got {got}",
-                file,
-                span,
-                f"its type declares `{spec.name}: ... {spec.bounds.text(unit)}`",
-            )
-            return False
-    return True
+    outside = _first_outside(spec, spec.bounds, values)
+    if outside is None:
+        return True
+    i, v, where = outside
+    unit = si_unit(NAMED_DIMS[spec.dimension])
+    got = f"{v:.12g}" + ("" if unit == "1" else f" {unit}")
+    scope.bag.error(
+        "E310",
+        f"{what}{where} must be {spec.bounds.text(unit)}, got {got}",
+        file,
+        spans[i],
+        f"its type declares `{spec.name}: ... {spec.bounds.text(unit)}`",
+    )
+    return False
+
+
+def _first_outside(
+    spec: PropertySpec, bounds: Bounds, values: list[float]
+) -> tuple[int, float, str] | None:
+    """The first value outside `bounds`: (index, value, " (component N)" for a vector, else
+    ""); None when all are in."""
+    for i, v in enumerate(values):
+        if not bounds.contains(v):
+            return i, v, f" (component {i + 1})" if spec.size is not None else ""
+    return None
 
 
 def check_plausible(
@@ -163,19 +174,19 @@ def check_plausible(
     bounds = PLAUSIBLE.get(spec.dimension) if spec.dimension is not None else None
     if bounds is None or spec.dimension is None:
         return True
-    for i, (v, span) in enumerate(zip(values, spans, strict=True)):
-        if not bounds.contains(v):
-            unit = si_unit(NAMED_DIMS[spec.dimension])
-            where = f" (component {i + 1})" if spec.size is not None else ""
-            scope.bag.error(
-                "E614",
-                f"{what}{where} is {v:.6g} {unit}: a {spec.dimension} must be {bounds.text(unit)}",
-                file,
-                span,
-                f"the plausible values of a {spec.dimension} (docs/language.md, physical checks)",
-            )
-            return False
-    return True
+    outside = _first_outside(spec, bounds, values)
+    if outside is None:
+        return True
+    i, v, where = outside
+    unit = si_unit(NAMED_DIMS[spec.dimension])
+    scope.bag.error(
+        "E614",
+        f"{what}{where} is {v:.6g} {unit}: a {spec.dimension} must be {bounds.text(unit)}",
+        file,
+        spans[i],
+        f"the plausible values of a {spec.dimension} (docs/language.md, physical checks)",
+    )
+    return False
 
 
 def describe_kind(spec: PropertySpec) -> str:
