@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from skilang.runtime.cli import parse_setting
+from skilang.runtime.cli_values import parse_setting
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import EpisodeResult, Rates, run_episode
 from skilang.runtime.robot import NQ

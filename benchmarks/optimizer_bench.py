@@ -29,7 +29,7 @@ from skilang.runtime.learning.pareto import hypervolume, reference_point
 from skilang.runtime.learning.records import RunDirectory
 from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.learning.summary import as_losses, front_of, hypervolume_curve, loss_matrix
-from skilang.runtime.learning.validation import path_of, read_validation
+from skilang.runtime.learning.validation_file import path_of, read_validation
 
 from skilang.compiler import compile_file
 from skilang.model import Objective

@@ -15,7 +15,7 @@ EXPORTS = "exports"
 def export(root: Root, run: Path, form: dict[str, Any]) -> dict[str, Any]:
     """`rank` (a front solution's rank, or "chosen": the validated choice) -> the files
     written, as names under the root, and the policy document."""
-    from skilang.runtime.learning.policy_file import export_files
+    from skilang.runtime.learning.export import export_files
 
     which = str(form.get("rank", "")).strip()
     if which != "chosen" and not (which.isascii() and which.isdigit()):

@@ -32,7 +32,7 @@ from skilang.runtime.learning.records import (
 )
 from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.learning.summary import front_of, hypervolume_curve
-from skilang.runtime.learning.validation import ValidateError, by_evaluation, read_validation
+from skilang.runtime.learning.validation_file import ValidateError, by_evaluation, read_validation
 
 from skilang.compiler import compile_file
 from skilang.diagnostics import render_text

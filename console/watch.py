@@ -16,7 +16,8 @@ from skilang.console import processes
 from skilang.console.paths import Root
 from skilang.console.runs import RunRecords, read_records
 from skilang.runtime import cli_values
-from skilang.runtime.learning.validation import ValidateError, run_task
+from skilang.runtime.learning.validation import run_task
+from skilang.runtime.learning.validation_file import ValidateError
 from skilang.runtime.world import start_names
 
 WATCH = "watch"

@@ -9,13 +9,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
 
 from skilang.runtime import cli_values
 from skilang.runtime.render import CAMERAS, DEFAULT_SIZE, MAX_SIDE, MIN_SIDE, parse_size
-
-_VALUE = re.compile(r"^\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*(\S*)\s*$")
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -103,19 +100,6 @@ def _video_size(text: str) -> tuple[int, int]:
         raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
-def parse_setting(text: str) -> tuple[str, float, str | None]:
-    """`skill.param=VALUE[unit]` -> (qualified name, number, unit text or None)."""
-    if "=" not in text:
-        raise ValueError(f"--set {text!r}: expected SKILL.PARAM=VALUE")
-    name, value = text.split("=", 1)
-    m = _VALUE.match(value)
-    if "." not in name or m is None:
-        raise ValueError(
-            f"--set {text!r}: expected SKILL.PARAM=VALUE, e.g. peg_insertion.force=-3N"
-        )
-    return name.strip(), float(m.group(1)), m.group(2) or None
-
-
 def _cmd_run(args: argparse.Namespace) -> int:
     # outputs first (a FIFO would block the writer after the whole episode): light checks,
     # before GL is probed or MuJoCo loaded
@@ -150,7 +134,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.video or args.series:
         watch = Watch(args.video, args.camera, args.video_size, args.series)
     try:
-        settings = [parse_setting(s) for s in args.set]
+        settings = [cli_values.parse_setting(s) for s in args.set]
         if args.policy is not None:
             from skilang.runtime.learning.cli import policy_parameters
 

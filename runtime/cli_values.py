@@ -8,6 +8,8 @@ traceback and never a silent default. Numbers are read in plain decimal notation
 `inf`, `1e309` (which overflows to inf), `0x10`, `1_000` and non-ASCII digits are refused.
 The bounds of the learn settings (seed, evaluations, worlds, episode) come from
 `skilang.schema.LEARN_SETTINGS`, the same source the compiler checks a learn block against.
+`parse_setting` reads a `--set SKILL.PARAM=VALUE[unit]` (a ValueError, checked when the
+command runs).
 
 Light on purpose: importing it loads neither MuJoCo nor an optimiser.
 """
@@ -25,15 +27,12 @@ from typing import Any
 from skilang.diagnostics import printable, shortened
 from skilang.fileio import check_output
 from skilang.plugins import PluginError
-from skilang.schema import LEARN_SETTINGS, OPTIMIZERS, ArgSpec
+from skilang.schema import LEARN_SETTINGS, MAX_COUNT, MAX_WORKERS, OPTIMIZERS, ArgSpec
 
 _INT = re.compile(r"[+-]?[0-9]+")
 _FLOAT = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
-#: The most parallel evaluations one machine runs (`--workers`): far above any core count,
-#: low enough that a typo does not start a million processes.
-MAX_WORKERS = 1024
-#: The most of anything counted on the command line (evaluations, worlds, sets, episodes).
-MAX_COUNT = 10**9
+#: A setting given on the command line (`--set`, `--range`): a number and an optional unit.
+_VALUE = re.compile(r"^\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*(\S*)\s*$")
 
 
 def _shown(text: str) -> str:
@@ -189,7 +188,7 @@ def policy(text: str) -> str:
     """`DIR#K` (Pareto solution K, a whole number >= 0, of the run in DIR), `DIR#chosen` (the
     one its validation on known starts picks), `DIR#all`, or the path of a policy file (an
     existing file: `skilang export`); the run or the file is read later
-    (skilang.runtime.learning.assessment.policy_sets)."""
+    (skilang.runtime.learning.parameter_sets.policy_sets)."""
     if is_policy_file(text):
         return text
     folder, sep, which = text.rpartition("#")
@@ -244,6 +243,21 @@ def optimizer_options(text: str) -> dict[str, Any]:
             raise argparse.ArgumentTypeError(f"option {_shown(key)} given twice")
         out[key] = _whole(value) if known[key].kind == "int" else value
     return out
+
+
+def parse_setting(text: str) -> tuple[str, float, str | None]:
+    """`skill.param=VALUE[unit]` -> (qualified name, number, unit text or None): a `--set`
+    value (and each end of a `--range`). Not an argparse type: raises ValueError, which the
+    command reports when it runs (the unit is checked against the task there)."""
+    if "=" not in text:
+        raise ValueError(f"--set {text!r}: expected SKILL.PARAM=VALUE")
+    name, value = text.split("=", 1)
+    m = _VALUE.match(value)
+    if "." not in name or m is None:
+        raise ValueError(
+            f"--set {text!r}: expected SKILL.PARAM=VALUE, e.g. peg_insertion.force=-3N"
+        )
+    return name.strip(), float(m.group(1)), m.group(2) or None
 
 
 #: Every type function, by the kind of value (what a fuzzer or another command reuses).

@@ -290,6 +290,9 @@ MAX_SEED = 2**32 - 1
 #: The largest evaluation budget and number of worlds: far beyond any run, low enough that a
 #: typo (`evaluations 1e300`) is caught.
 MAX_COUNT = 10**9
+#: The most parallel evaluations one machine runs (`--workers`, run.json's `workers`): far above
+#: any core count, low enough that a typo does not start a million processes.
+MAX_WORKERS = 1024
 
 _DEFAULTS = LearnSpec()
 

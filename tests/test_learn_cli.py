@@ -16,10 +16,11 @@ from helpers import skilang
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from skilang.runtime import cli_values as values
-from skilang.runtime.learning.assessment import SummaryError, policy_sets, read_summary
 from skilang.runtime.learning.cli import policy_parameters
+from skilang.runtime.learning.parameter_sets import policy_sets
+from skilang.runtime.learning.summary_file import SummaryError, read_summary
 
-from skilang.schema import LEARN_SETTINGS, MAX_EPISODE_S, MAX_SEED
+from skilang.schema import LEARN_SETTINGS, MAX_EPISODE_S, MAX_SEED, MAX_WORKERS
 
 TASK = "tasks/peg_in_hole.sk"
 
@@ -50,7 +51,7 @@ def test_number_types_return_a_value_in_range_or_refuse(text: str, kind: str) ->
     else:
         assert isinstance(value, int) and value >= 1 - (kind == "seed")
         assert kind != "seed" or value <= MAX_SEED
-        assert kind != "workers" or value <= values.MAX_WORKERS
+        assert kind != "workers" or value <= MAX_WORKERS
 
 
 @settings(max_examples=150, deadline=None)

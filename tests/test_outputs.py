@@ -20,7 +20,7 @@ import pytest
 from helpers import ROOT, peg_without_requirement
 from skilang.runtime.learning.loop import LearnError, learn
 from skilang.runtime.learning.records import RunSettings
-from skilang.runtime.learning.validation import write_validation
+from skilang.runtime.learning.validation_file import write_validation
 
 from skilang.compiler import OUTPUT_FILES, compile_file
 from skilang.fileio import (

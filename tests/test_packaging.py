@@ -1,18 +1,22 @@
 """Packaging and the direction of dependencies: everything installs under the `skilang`
-namespace, pyproject's package list names every package folder, and the compiler (the
-`skilang` package outside `skilang.runtime` and `skilang.stdlib`) never imports the runtime."""
+namespace, pyproject's package list names every package folder, the compiler (the `skilang`
+package outside `skilang.runtime` and `skilang.stdlib`) never imports the runtime, and the
+runtime's modules import one another one way only (no import circle)."""
 
 from __future__ import annotations
 
 import ast
 import importlib.metadata
 import importlib.util
+import itertools
 import os
 import subprocess
 import sys
 import tomllib
 from pathlib import Path
+from types import ModuleType
 
+import networkx as nx
 from helpers import ROOT
 
 #: Folder of each installed namespace, as pyproject's package-dir maps it.
@@ -166,3 +170,76 @@ def test_the_typecheck_tree_holds_every_module_of_the_package(tmp_path: Path) ->
     for folder in FOLDERS.values():
         for path in (ROOT / folder).rglob("*.py"):
             assert path.resolve() in {p.resolve() for p in expected.values()}, path
+
+
+def _layout() -> ModuleType:
+    """.ci/layout.py, the installed layout read from pyproject's tables."""
+    spec = importlib.util.spec_from_file_location("skilang_ci_layout", ROOT / ".ci" / "layout.py")
+    assert spec is not None and spec.loader is not None
+    layout = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(layout)
+    return layout
+
+
+def _import_graph() -> nx.DiGraph:
+    """Every module of the installed package (its installed name: .ci/layout.py) -> the modules
+    of the package it imports, read from the source with `ast`: every import statement at any
+    depth (inside functions and `if TYPE_CHECKING:` too). `from P import N` is an edge to the
+    module P.N where N is a submodule, else to P (a package's `__init__` where P is one);
+    `import P.Q` to the deepest module of the package it names. Importing a submodule also runs
+    its parents' `__init__`, which is not drawn: that way a package whose `__init__` gathers its
+    submodules is no circle."""
+    modules: dict[str, Path] = _layout().files()
+    graph: nx.DiGraph = nx.DiGraph()
+
+    def module_of(name: str) -> str | None:
+        parts = name.split(".")
+        for cut in range(len(parts), 0, -1):
+            if ".".join(parts[:cut]) in modules:
+                return ".".join(parts[:cut])
+        return None
+
+    for name, path in modules.items():
+        graph.add_node(name)
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+            targets: list[str | None] = []
+            if isinstance(node, ast.Import):
+                targets = [module_of(a.name) for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:  # relative: from the package `level - 1` above this one's
+                    above = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join([*above, *([node.module] if node.module else [])])
+                targets = [
+                    f"{base}.{a.name}" if f"{base}.{a.name}" in modules else module_of(base)
+                    for a in node.names
+                ]
+            graph.add_edges_from((name, t) for t in targets if t is not None and t != name)
+    return graph
+
+
+def _is_runtime(name: str) -> bool:
+    return name == "skilang.runtime" or name.startswith("skilang.runtime.")
+
+
+def test_the_runtime_modules_import_one_another_one_way_only() -> None:
+    """No module of skilang.runtime takes part in an import circle, not even through a
+    function-level import (it only postpones the circle) or through a module outside the
+    runtime: the runtime's module graph is a DAG."""
+    graph = _import_graph()
+    # the reading sees deferred imports too (skilang run's --policy reads a learning run)
+    assert graph.has_edge("skilang.runtime.cli", "skilang.runtime.learning.cli")
+    assert graph.has_edge(
+        "skilang.runtime.learning.validation", "skilang.runtime.learning.assessment"
+    )
+    circles = [
+        sorted(component)
+        for component in nx.strongly_connected_components(graph)
+        if len(component) > 1 and any(_is_runtime(m) for m in component)
+    ]
+    assert circles == [], "import circles, e.g. " + "; ".join(
+        " -> ".join([*c, c[0]])
+        for c in itertools.islice(nx.simple_cycles(graph.subgraph(itertools.chain(*circles))), 10)
+    )
+    assert nx.is_directed_acyclic_graph(graph.subgraph(filter(_is_runtime, graph)))

@@ -15,19 +15,17 @@ from typing import Any
 import pytest
 from helpers import ROOT, learn_tiny, peg_without_requirement, skilang
 from skilang.runtime import cli_values
-from skilang.runtime.learning.assessment import policy_sets
+from skilang.runtime.learning.export import export_files, export_solution, policy_document
+from skilang.runtime.learning.parameter_sets import policy_sets
 from skilang.runtime.learning.policy_file import (
     FORMAT,
     PolicyError,
-    export_files,
-    export_solution,
-    policy_document,
     read_policy,
     shown_value,
     task_hash,
     write_policy,
 )
-from skilang.runtime.learning.validation import wilson_interval
+from skilang.runtime.learning.validation_file import wilson_interval
 
 # the fake run directory of the validation tests: run.json, summary.json, pareto.csv
 from test_validate import PARAMS, _fake_run

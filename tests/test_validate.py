@@ -14,13 +14,11 @@ from helpers import ROOT, learn_tiny, peg_without_requirement, skilang
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from skilang.runtime.learning.records import RunSettings
-from skilang.runtime.learning.validation import (
-    SEED_OFFSET,
+from skilang.runtime.learning.validation import SEED_OFFSET, derived_seed, validate
+from skilang.runtime.learning.validation_file import (
     ValidateError,
     chosen,
-    derived_seed,
     front_validations,
-    validate,
     wilson_interval,
 )
 

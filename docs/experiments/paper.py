@@ -14,7 +14,7 @@ from the paper's baseline ranges (`skilang evaluate --baseline random --range ..
 Seeded throughout (learning run r uses seed r; the evaluations use seed 1000); every step
 resumes from what `--out` already holds, so a stopped experiment continues where it stopped.
 The solution chosen from each run's front is the one `skilang validate` rates best on the
-known starts (runtime/learning/validation.py `chosen`: the highest lower bound of the 95 %
+known starts (runtime/learning/validation_file.py `chosen`: the highest lower bound of the 95 %
 Wilson interval over `--validation-worlds` fresh worlds per known start, seeded from the
 run's seed): the choice uses neither the unknown starts nor the evaluation's worlds it is
 then scored on.
@@ -69,14 +69,14 @@ def main() -> int:
     from skilang.runtime.learning.assessment import (
         assess,
         planner_baseline,
-        policy_sets,
         random_sets,
         write_report,
     )
     from skilang.runtime.learning.cli import baseline_ranges
     from skilang.runtime.learning.loop import learn
+    from skilang.runtime.learning.parameter_sets import policy_sets
     from skilang.runtime.learning.records import RunDirectory
-    from skilang.runtime.learning.validation import chosen
+    from skilang.runtime.learning.validation_file import chosen
     from skilang.runtime.world import start_names
 
     from skilang.compiler import compile_file
@@ -264,7 +264,8 @@ def validated(run: Path, summary: dict[str, Any], worlds: int, workers: int) -> 
     """The run's validation on known starts (`skilang validate RUN --worlds W`): the stored
     one if it covers today's whole front with `worlds` worlds per start, else made and
     stored (validation-known.json)."""
-    from skilang.runtime.learning.validation import read_validation, validate, write_validation
+    from skilang.runtime.learning.validation import validate
+    from skilang.runtime.learning.validation_file import read_validation, write_validation
 
     stored = read_validation(run, "known")
     ids = sorted(item["id"] for item in summary["front"])

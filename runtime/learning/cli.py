@@ -12,7 +12,7 @@ from typing import Any
 from skilang.runtime import cli_values as values
 
 from skilang.cli import long_running
-from skilang.schema import OPTIMIZERS
+from skilang.schema import MAX_WORKERS, OPTIMIZERS
 
 
 def register_learn(sub: argparse._SubParsersAction) -> None:
@@ -35,7 +35,7 @@ def register_learn(sub: argparse._SubParsersAction) -> None:
         "--workers",
         type=values.workers,
         metavar="K",
-        help=f"parallel evaluations, 1 to {values.MAX_WORKERS} (default: the cores)",
+        help=f"parallel evaluations, 1 to {MAX_WORKERS} (default: the cores)",
     )
     p.add_argument(
         "--seed", type=values.seed, metavar="S", help="seed of worlds and optimiser (0 to 2^32-1)"
@@ -147,9 +147,9 @@ def _cmd_learn(args: argparse.Namespace) -> int:
 def _print_front(
     summary: dict[str, Any], out: Any, validations: list[dict[str, Any]] | None = None
 ) -> None:
-    """The front as text; `validations` (validation.front_validations) add each solution's
+    """The front as text; `validations` (validation_file.front_validations) add each solution's
     validated success rate and 95 % interval, per start set validated."""
-    from skilang.runtime.learning.validation import percent_interval
+    from skilang.runtime.learning.validation_file import percent_interval
 
     objectives = [o["name"] for o in summary["objectives"]]
     front = summary["front"]
@@ -196,7 +196,6 @@ def _print_front(
 def baseline_ranges(scenario: Any, specs: list[str]) -> dict[str, tuple[float, float]]:
     """`--range SKILL.PARAM=LOW..HIGH[unit]` -> {name: (low, high)} in SI units, each a range
     within the parameter's learnable one. Raises ValueError (or RunError) naming the option."""
-    from skilang.runtime.cli import parse_setting
     from skilang.runtime.runner import RunError, resolve_settings
 
     out: dict[str, tuple[float, float]] = {}
@@ -209,8 +208,8 @@ def baseline_ranges(scenario: Any, specs: list[str]) -> dict[str, tuple[float, f
                 "peg_insertion.force=-7.5..-2.5N"
             )
         try:
-            a = parse_setting(f"{name}={low}")
-            b = parse_setting(f"{name}={high}")
+            a = values.parse_setting(f"{name}={low}")
+            b = values.parse_setting(f"{name}={high}")
         except ValueError:
             raise ValueError(
                 f"--range {spec!r}: expected SKILL.PARAM=LOW..HIGH[unit], e.g. "
@@ -240,8 +239,8 @@ def _reason(exc: BaseException) -> str:
 
 
 def _cmd_pareto(args: argparse.Namespace) -> int:
-    from skilang.runtime.learning.assessment import SummaryError, read_summary
-    from skilang.runtime.learning.validation import front_validations
+    from skilang.runtime.learning.summary_file import SummaryError, read_summary
+    from skilang.runtime.learning.validation_file import front_validations
 
     try:
         summary = read_summary(args.dir)
@@ -277,7 +276,7 @@ def policy_parameters(
     Raises ValueError with one line naming the file for a bad spec, a K out of range, a
     missing, empty or malformed summary.json or run.json, a task edited since the run, or a
     policy that does not fit the task (`skilang run --policy`)."""
-    from skilang.runtime.learning.assessment import policy_sets
+    from skilang.runtime.learning.parameter_sets import policy_sets
 
     if spec.endswith("#all"):
         raise ValueError(f"--policy {spec!r}: run one solution (DIR#K); evaluate runs them all")
@@ -381,10 +380,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from skilang.runtime.learning.assessment import (
         assess,
         planner_baseline,
-        policy_sets,
         random_sets,
         write_report,
     )
+    from skilang.runtime.learning.parameter_sets import policy_sets
     from skilang.runtime.runner import RunError
 
     from skilang.compiler import compile_file
@@ -509,11 +508,11 @@ def register_validate(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from skilang.runtime.learning.validation import (
+    from skilang.runtime.learning.validation import validate
+    from skilang.runtime.learning.validation_file import (
         ValidateError,
         path_of,
         percent_interval,
-        validate,
         write_validation,
     )
 

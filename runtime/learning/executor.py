@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-import sys
 import threading
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -22,6 +21,7 @@ from pathlib import Path
 from typing import Protocol
 
 from skilang.runtime.learning.evaluation import Evaluation, Problem, Request, evaluate
+from skilang.runtime.learning.worker_io import redirect, restore
 from skilang.runtime.lifetime import die_with_parent, exit_with
 
 
@@ -36,31 +36,6 @@ class Executor(Protocol):
 _PROBLEM: Problem | None = None
 
 
-def _redirect(log: Path) -> tuple[int, int]:
-    """Point this process's stdout and stderr (fds 1 and 2) at `log`; returns the old fds.
-
-    Evaluations print nothing themselves, but native code does (OSQP prints "Polishing not
-    needed" whatever its verbosity) and a failing episode's traceback is logged: both belong in
-    the run's `workers.log`, not in the CLI's output."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = os.dup(1), os.dup(2)
-    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
-    os.dup2(fd, 1)
-    os.dup2(fd, 2)
-    os.close(fd)
-    return saved
-
-
-def _restore(saved: tuple[int, int]) -> None:
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os.dup2(saved[0], 1)
-    os.dup2(saved[1], 2)
-    os.close(saved[0])
-    os.close(saved[1])
-
-
 def _init_worker(problem: Problem, log: Path | None, learner: int | None = None) -> None:
     global _PROBLEM
     _PROBLEM = problem
@@ -68,7 +43,7 @@ def _init_worker(problem: Problem, log: Path | None, learner: int | None = None)
     if learner is not None:
         exit_with(learner)
     if log is not None:
-        _redirect(log)
+        redirect(log)
 
 
 def _run(request: Request) -> Evaluation:
@@ -202,14 +177,14 @@ class InlineExecutor:
 
     def submit(self, request: Request) -> Future[Evaluation]:
         future: Future[Evaluation] = Future()
-        saved = _redirect(self.log) if self.log is not None else None
+        saved = redirect(self.log) if self.log is not None else None
         try:
             future.set_result(evaluate(self.problem, request))
         except Exception as exc:  # recorded by the loop like a worker's failure
             future.set_exception(exc)
         finally:
             if saved is not None:
-                _restore(saved)
+                restore(saved)
         return future
 
     def shutdown(self) -> None:

@@ -1,6 +1,6 @@
 """`skilang export RUN_DIR#K|RUN_DIR#chosen [--out FILE] [--xml FILE] [--task FILE]`: a run's
-solution as a policy file (policy_file.py) and/or the task's BehaviorTree.CPP XML with the
-learned values in its ports (registered through the `skilang.commands` group).
+solution as a policy file (policy_file.py; made by export.py) and/or the task's BehaviorTree.CPP
+XML with the learned values in its ports (registered through the `skilang.commands` group).
 
 Light at import: the run is read, and its task compiled, only when the command runs.
 """
@@ -40,7 +40,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from skilang.runtime.learning.policy_file import export_solution, write_policy
+    from skilang.runtime.learning.export import export_solution
+    from skilang.runtime.learning.policy_file import write_policy
 
     from skilang.fileio import atomic_write, check_output, error_text
 

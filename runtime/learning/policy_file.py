@@ -19,16 +19,15 @@ Reading is strict: unknown fields, a wrong format or version, a task whose conte
 differs from the file's, a parameter the task lacks (or lacks a value for), a value outside its
 range or of the wrong type are refused with one line naming the file (PolicyError).
 
-Light at import: neither MuJoCo nor an optimiser (the compiler is imported where a task is
-compiled).
+This module is the document: its format, writing it, reading and checking it against a task.
+Making one from a run's solution is export.py; a policy file as a parameter set to run or
+evaluate is parameter_sets.policy_set.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
@@ -48,8 +47,6 @@ from skilang.frontend import task_hash
 from skilang.units import DIMENSIONLESS, UnitError, dim_name, parse_unit, si_dim
 
 if TYPE_CHECKING:
-    from skilang.runtime.learning.assessment import ParameterSet
-
     from skilang.compiler import CompileResult
     from skilang.frontend import CheckResult
     from skilang.scenario import LearnableParameter
@@ -155,132 +152,7 @@ class PolicyDocument(_Strict):
         return {name: p.value for name, p in self.parameters.items()}
 
 
-# ---- exporting ------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Exported:
-    """A run's solution ready to be written: the policy document and the compiled task it
-    was checked against (for the BT.CPP XML); `warnings` about validation files that could
-    not be read (they are left out of the document)."""
-
-    document: dict[str, Any]
-    compiled: CompileResult
-    warnings: list[str] = field(default_factory=list)
-
-    def xml(self) -> str:
-        """The task's BehaviorTree.CPP v4 XML with the learned values in its ports."""
-        return policy_xml(self.document, self.compiled)
-
-
-def export_solution(
-    run_dir: Path | str, which: int | str, task_file: str | None = None
-) -> Exported:
-    """Solution `which` (a rank K, or "chosen": the one the run's validation on known starts
-    picks) of the run in `run_dir`, as a policy document. The run's task is compiled from
-    run.json's task file (`task_file` where it moved) and must still have the run's
-    parameters and objectives. Raises ValueError (PolicyError, SummaryError, ValidateError,
-    RunDirectoryError) with one line for a missing or damaged run, a bad rank, an empty front,
-    a task that no longer compiles or changed."""
-    from skilang.runtime.learning.assessment import policy_sets, read_summary
-    from skilang.runtime.learning.records import RunDirectory
-    from skilang.runtime.learning.validation import (
-        _check_same_task,
-        front_validations,
-        run_task,
-    )
-
-    folder = Path(run_dir)
-    which = str(which)
-    if which == "all":
-        raise PolicyError(f"{printable(str(folder))}#all: export one solution (#K or #chosen)")
-    settings = RunDirectory.read_settings(folder)
-    summary = read_summary(folder)
-    (pset,) = policy_sets(f"{folder}#{which}", option="export")
-    compiled = run_task(settings, folder, task_file)
-    assert compiled.scenario is not None and compiled.task is not None
-    _check_same_task(compiled, printable(task_file or settings.task_file), summary, [pset])
-    evaluation = int(pset.source["evaluation"])
-    validations, warnings = front_validations(folder, summary["front"])
-    validated: dict[str, Any] = {}
-    for v in validations:
-        if evaluation in v["solutions"]:
-            entry = _validated(v["solutions"][evaluation], v)
-            try:
-                PolicyValidation.model_validate(entry)
-            except ValidationError as exc:  # one damaged validation must not block the export
-                warnings.append(settings_error(f"{v['file']} (left out)", exc))
-                continue
-            validated[v["starts"]] = entry
-    required, success_rate = settings.require_success, pset.source["learning_success_rate"]
-    document: dict[str, Any] = {
-        "format": FORMAT,
-        "version": VERSION,
-        "task": compiled.task.name,
-        "task_file": str(Path(task_file or settings.task_file).resolve()),
-        "task_hash": task_hash(compiled.check),
-        "run": str(folder.resolve()),
-        "evaluation": evaluation,
-        "rank": int(pset.source["rank"]),
-        "selected_by": "validation" if which == "chosen" else "rank",
-        "parameters": {
-            p.name: {
-                "value": pset.params[p.name],
-                "unit": p.unit,
-                "shown": shown_value(pset.params[p.name], p.unit, p.type),
-            }
-            for p in compiled.scenario.parameters
-        },
-        "learning": {
-            "success_rate": success_rate,
-            "objectives": pset.source["learning_objectives"],
-            # as the run judged it (Evaluation.feasible) against its own requirement
-            "feasible": None if required is None else required - success_rate <= 0.0,
-        },
-        "created": datetime.now(UTC).isoformat(timespec="seconds"),
-    }
-    if validated:
-        document["validation"] = validated
-    _model(document, printable(str(folder)))  # what is written can be read back
-    return Exported(document, compiled, warnings)
-
-
-def _validated(solution: dict[str, Any], stored: dict[str, Any]) -> dict[str, Any]:
-    """The figures of `solution` in the stored validation `stored` (front_validations); a
-    missing one is None, which PolicyValidation then refuses."""
-    return {
-        "seed": stored.get("seed"),
-        "worlds_per_start": stored.get("worlds_per_start"),
-        **{
-            key: solution.get(key)
-            for key in ("successes", "episodes", "success_rate", "interval", "objectives")
-        },
-        "meets_requirement": solution.get("meets_requirement"),
-    }
-
-
-def policy_document(
-    run_dir: Path | str, which: int | str, task_file: str | None = None
-) -> dict[str, Any]:
-    """The policy document of solution `which` (rank K or "chosen") of the run in `run_dir`
-    (export_solution)."""
-    return export_solution(run_dir, which, task_file).document
-
-
-def export_files(
-    run_dir: Path | str, which: int | str, folder: Path | str, task_file: str | None = None
-) -> tuple[Path, Path, dict[str, Any]]:
-    """Solution `which` of the run in `run_dir` written into `folder` (an existing directory)
-    as `policy-eval-<id>.json` and `bt-eval-<id>.xml`, named by evaluation id (a rank changes
-    when a resumed run's front grows; the id does not): (policy path, XML path, document).
-    Raises as export_solution, and OSError when a file cannot be written."""
-    exported = export_solution(run_dir, which, task_file)
-    xml = exported.xml()  # before anything is written: a refused tree leaves no policy
-    evaluation = exported.document["evaluation"]
-    policy_path = write_policy(Path(folder) / f"policy-eval-{evaluation}.json", exported.document)
-    xml_path = Path(folder) / f"bt-eval-{evaluation}.xml"
-    atomic_write(xml_path, xml.encode("utf-8"))
-    return policy_path, xml_path, exported.document
+# ---- writing --------------------------------------------------------------------------------
 
 
 def policy_xml(document: dict[str, Any] | PolicyDocument, compiled: CompileResult) -> str:
@@ -289,14 +161,16 @@ def policy_xml(document: dict[str, Any] | PolicyDocument, compiled: CompileResul
     from skilang.bt.btcpp import to_btcpp_xml
 
     assert compiled.tree is not None
-    doc = document if isinstance(document, PolicyDocument) else _model(document, "the policy")
+    doc = (
+        document if isinstance(document, PolicyDocument) else document_model(document, "the policy")
+    )
     return to_btcpp_xml(compiled.tree, doc.values())
 
 
 def write_policy(path: Path | str, document: dict[str, Any]) -> Path:
     """The policy file at `path`, replaced all at once (records.atomic_write; OSError on
     failure, the old file kept)."""
-    _model(document, printable(str(path)))
+    document_model(document, printable(str(path)))
     target = Path(path)
     atomic_write(target, (json.dumps(document, indent=2, allow_nan=False) + "\n").encode())
     return target
@@ -311,10 +185,12 @@ def read_policy(path: Path | str) -> PolicyDocument:
     another format or version, or with a missing, unknown or malformed field."""
     where = printable(str(path))
     document = read_json_file(Path(path), _MAX_BYTES, PolicyError, "a policy file", where)
-    return _model(document, where)
+    return document_model(document, where)
 
 
-def _model(document: Any, where: str) -> PolicyDocument:
+def document_model(document: Any, where: str) -> PolicyDocument:
+    """`document` (read from `where`) checked as a policy document: PolicyError naming `where`
+    for another format or version, or a missing, unknown or malformed field."""
     if not isinstance(document, dict) or document.get("format") != FORMAT:
         raise PolicyError(f'{where}: not a policy file (no "format": "{FORMAT}")')
     version = document.get("version")
@@ -410,27 +286,3 @@ def _checked(
             f"{p.unit} (expected {shown_value(value, p.unit, p.type)!r})"
         )
     return value if p.type == "int" else float(value)
-
-
-def policy_set(path: Path | str, compiled: CompileResult, task: str) -> ParameterSet:
-    """The policy file at `path`, checked against the compiled task (its file `task`), as a
-    parameter set of `skilang evaluate` (assessment.ParameterSet)."""
-    from skilang.runtime.learning.assessment import ParameterSet
-
-    where = printable(str(path))
-    policy = read_policy(path)
-    params = check_policy(policy, compiled, where, task)
-    return ParameterSet(
-        Path(path).name,
-        params,
-        {
-            "kind": "learned",
-            "policy_file": str(Path(path).resolve()),
-            "task_hash": policy.task_hash,
-            "run": policy.run,
-            "rank": policy.rank,
-            "evaluation": policy.evaluation,
-            "learning_success_rate": policy.learning.success_rate,
-            "learning_objectives": policy.learning.objectives,
-        },
-    )

@@ -49,7 +49,7 @@ from skilang.runtime.learning.evaluation import (
     combine,
     run_world,
 )
-from skilang.runtime.learning.executor import _redirect, _restore
+from skilang.runtime.learning.worker_io import redirect, restore
 
 DEFAULT_RETRIES = 3
 _WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
@@ -135,11 +135,11 @@ def _world_task(problem: Problem, request: Request, w: int) -> tuple[WorldOutcom
     """Runs in a Ray worker: world `w` of `request`, and the text its native code printed."""
     fd, name = tempfile.mkstemp(prefix="skilang-world-", suffix=".log")
     os.close(fd)
-    saved = _redirect(Path(name))
+    saved = redirect(Path(name))
     try:
         outcome = run_world(problem, request, w)
     finally:
-        _restore(saved)
+        restore(saved)
         text = Path(name).read_text(errors="replace")
         os.unlink(name)
     return outcome, text
