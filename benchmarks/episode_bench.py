@@ -24,6 +24,9 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+
+from skilang.compiler import compile_file
+from skilang.model import TaskModel
 from skilang.runtime.cli_values import parse_setting
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import EpisodeResult, Rates, run_episode
@@ -31,9 +34,6 @@ from skilang.runtime.robot import NQ
 from skilang.runtime.runner import resolve_settings
 from skilang.runtime.scene import build_scene, place_start
 from skilang.runtime.world import WorldInstance, sample_world
-
-from skilang.compiler import compile_file
-from skilang.model import TaskModel
 
 StepHook = Callable[[mujoco.MjModel, mujoco.MjData, int], None]
 

@@ -31,12 +31,12 @@ from pathlib import Path
 
 import numpy as np
 from episode_bench import StepHook, capture, replay
+
+from skilang.compiler import compile_file
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import EpisodeResult, Rates, run_episode
 from skilang.runtime.learning.loop import learn
 from skilang.runtime.world import sample_world
-
-from skilang.compiler import compile_file
 
 
 def main() -> int:

@@ -16,11 +16,10 @@ import sys
 import tempfile
 from pathlib import Path
 
+from skilang.compiler import compile_file
 from skilang.runtime.learning.loop import learn
 from skilang.runtime.learning.records import RunDirectory
 from skilang.runtime.learning.space import SearchSpace
-
-from skilang.compiler import compile_file
 
 WINDOWS = ((1, 25), (26, 100), (101, 400), (401, 10_000))
 

@@ -24,15 +24,15 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
+from skilang.compiler import compile_file
+from skilang.model import Objective
 from skilang.runtime.learning.loop import learn
 from skilang.runtime.learning.pareto import hypervolume, reference_point
 from skilang.runtime.learning.records import RunDirectory
 from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.learning.summary import as_losses, front_of, hypervolume_curve, loss_matrix
 from skilang.runtime.learning.validation_file import path_of, read_validation
-
-from skilang.compiler import compile_file
-from skilang.model import Objective
 
 ROOT = Path(__file__).resolve().parent.parent
 CHECKPOINTS = (50, 100, 200, 400)

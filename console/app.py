@@ -18,14 +18,15 @@ from pathlib import Path
 from typing import Any
 
 import anyio
-from skilang.console import export, launch, runs, task_view, watch
-from skilang.console.paths import PathRefused, Root
-from skilang.console.security import Guard, GuardMiddleware
 from starlette.applications import Starlette
 from starlette.middleware import Middleware
 from starlette.requests import Request
 from starlette.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from starlette.routing import Route
+
+from skilang.console import export, launch, runs, task_view, watch
+from skilang.console.paths import PathRefused, Root
+from skilang.console.security import Guard, GuardMiddleware
 
 STATIC = Path(__file__).parent / "static"
 #: The page's own files (a fixed set: nothing else is served from the package).

@@ -86,6 +86,7 @@ def _in_url(host: str) -> str:
 
 def _cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
+
     from skilang.console.app import create_app
     from skilang.console.security import Guard, is_loopback, is_wildcard, new_token
 

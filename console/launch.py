@@ -19,7 +19,6 @@ from skilang.console.paths import Root
 from skilang.console.runs import RunUnreadable, is_run, read_records, status_of
 from skilang.runtime import cli_values
 from skilang.runtime.learning.executor import EXECUTORS
-
 from skilang.schema import OPTIMIZERS
 
 #: The form's fields with their command-line option and checking function.

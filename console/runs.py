@@ -20,8 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from skilang.compiler import compile_file
 from skilang.console import processes
 from skilang.console.paths import Root
+from skilang.diagnostics import render_text
+from skilang.frontend import task_hash
 from skilang.runtime.learning.evaluation import Evaluation
 from skilang.runtime.learning.records import (
     EVALUATIONS,
@@ -33,10 +36,6 @@ from skilang.runtime.learning.records import (
 from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.learning.summary import front_of, hypervolume_curve
 from skilang.runtime.learning.validation_file import ValidateError, by_evaluation, read_validation
-
-from skilang.compiler import compile_file
-from skilang.diagnostics import render_text
-from skilang.frontend import task_hash
 from skilang.scenario import Scenario
 
 SCENARIO = "scenario.json"

@@ -15,10 +15,9 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from skilang.console.paths import Root
-
 from skilang.bt.btcpp import BtcppExportError, to_btcpp_xml
 from skilang.compiler import CompileResult, compile_file
+from skilang.console.paths import Root
 from skilang.diagnostics import diagnostic_dicts, render_text
 from skilang.loader import SourceError, read_task_file
 

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+
+from skilang.model import TaskModel
 from skilang.runtime import objects
 from skilang.runtime.gripper import Gripper
 from skilang.runtime.mujoco_state import MujocoStateReader
@@ -21,8 +23,6 @@ from skilang.runtime.objects.base import ORIGIN
 from skilang.runtime.robot import NQ, RobotModel, RobotState
 from skilang.runtime.scene import Scene
 from skilang.runtime.world import WorldInstance, nominal_world
-
-from skilang.model import TaskModel
 
 DEFAULT_STIFFNESS = np.array([500.0, 500.0, 500.0])  # N/m
 DEFAULT_ROT_STIFFNESS = np.array([50.0, 50.0, 50.0])  # Nm/rad

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from skilang.runtime.backend import Command
 from skilang.runtime.control.controller import CartesianImpedanceController, ControllerConfig
 from skilang.runtime.control.impedance import ImpedanceTarget

@@ -20,6 +20,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 import py_trees
+
+from skilang.bt.pytrees_builder import build_pytrees
+from skilang.bt.spec import TreeSpec
+from skilang.model import TaskModel
 from skilang.runtime.backend import Controller, SimulationBackend
 from skilang.runtime.robot import RobotModel
 from skilang.runtime.scene import Scene, build_scene, place_start
@@ -27,10 +31,6 @@ from skilang.runtime.threads import single_threaded_blas
 from skilang.runtime.tool_inertia import tool_inertia
 from skilang.runtime.trace import Trace, TraceRecorder
 from skilang.runtime.world import WorldInstance
-
-from skilang.bt.pytrees_builder import build_pytrees
-from skilang.bt.spec import TreeSpec
-from skilang.model import TaskModel
 
 Status = py_trees.common.Status
 

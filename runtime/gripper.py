@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+
 from skilang.runtime.tools import GripperDrive
 
 

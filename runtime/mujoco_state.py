@@ -17,6 +17,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 from numba import njit
+
 from skilang.runtime.robot import NQ, RobotState
 
 

@@ -13,11 +13,10 @@ own types as their interface.
 
 from __future__ import annotations
 
+from skilang.plugins import ROBOT_PLUGINS, TOOL_PLUGINS, PluginError, PluginFamily
 from skilang.runtime.robot import RobotDescription
 from skilang.runtime.tools import ToolBuilder
 from skilang.runtime.world import WorldError
-
-from skilang.plugins import ROBOT_PLUGINS, TOOL_PLUGINS, PluginError, PluginFamily
 from skilang.schema import plugin_names as names
 
 

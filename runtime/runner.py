@@ -6,6 +6,13 @@ import sys
 from typing import IO, Any
 
 import numpy as np
+
+from skilang import registry
+from skilang.bt.skill_behaviour import declaration_mismatch
+from skilang.bt.spec import TreeSpec
+from skilang.compiler import CompileResult, compile_file
+from skilang.diagnostics import render_text
+from skilang.model import TaskModel
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import EpisodeResult, run_episode
 from skilang.runtime.render import RenderError
@@ -23,13 +30,6 @@ from skilang.runtime.world import (
     start_pool,
     task_arm,
 )
-
-from skilang import registry
-from skilang.bt.skill_behaviour import declaration_mismatch
-from skilang.bt.spec import TreeSpec
-from skilang.compiler import CompileResult, compile_file
-from skilang.diagnostics import render_text
-from skilang.model import TaskModel
 from skilang.scenario import Scenario
 from skilang.units import UnitError, parse_unit, si_dim
 

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+
+from skilang.model import TaskModel
 from skilang.runtime import contact, objects, plugins
 from skilang.runtime.objects.base import (
     OBJECT_PREFIX,
@@ -30,8 +32,6 @@ from skilang.runtime.objects.base import (
 from skilang.runtime.robot import RobotDescription
 from skilang.runtime.tools import DEFAULT_TOOL, FLANGE_Z, GripperDrive, MountedTool
 from skilang.runtime.world import WorldError, WorldInstance, task_arm
-
-from skilang.model import TaskModel
 
 __all__ = ["OBJECT_PREFIX", "Scene", "SceneObject", "build_scene", "object_name", "task_object"]
 

@@ -22,11 +22,11 @@ from typing import Protocol
 
 import mujoco
 import numpy as np
-from skilang.runtime import contact
-from skilang.runtime.world import WorldInstance
 
 from skilang.model import TaskModel
 from skilang.plugins import TOOL_PLUGINS
+from skilang.runtime import contact
+from skilang.runtime.world import WorldInstance
 from skilang.shapes import PEG
 
 #: Where the flange sits on the mount body: 45 mm along link 7's z axis (m).

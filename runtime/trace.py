@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 from numba import njit
+
 from skilang.runtime.robot import NQ
 
 #: Contact force (N) above which the robot side touches something (a held object's weight

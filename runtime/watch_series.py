@@ -33,15 +33,15 @@ from typing import Any
 
 import numpy as np
 import py_trees
-from skilang.runtime.cli_values import check_output_file
-from skilang.runtime.episode import ControllerFactory, EpisodeResult, Rates, run_episode
-from skilang.runtime.render import DEFAULT_SIZE, VideoRecorder, video_codec
-from skilang.runtime.world import WorldInstance
 
 from skilang.bt.skill_behaviour import SkillBehaviour
 from skilang.bt.spec import TreeSpec
 from skilang.fileio import atomic_write, error_text
 from skilang.model import TaskModel
+from skilang.runtime.cli_values import check_output_file
+from skilang.runtime.episode import ControllerFactory, EpisodeResult, Rates, run_episode
+from skilang.runtime.render import DEFAULT_SIZE, VideoRecorder, video_codec
+from skilang.runtime.world import WorldInstance
 
 Status = py_trees.common.Status
 

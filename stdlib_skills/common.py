@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import py_trees
-from skilang.runtime.motion import LinearMotion
 
 from skilang.bt.skill_behaviour import SkillBehaviour
+from skilang.runtime.motion import LinearMotion
 
 #: The tool pointing straight down (flange z = -world z; flange x = -world x).
 TOOL_DOWN = np.diag([-1.0, 1.0, -1.0])

@@ -12,11 +12,11 @@ flange (tool "peg") or in the gripper's fingers, wherever it sits in them.
 from __future__ import annotations
 
 import numpy as np
+
+from skilang.model import Condition
 from skilang.runtime.motion import LinearMotion, SpiralOverlay
 from skilang.runtime.objects.base import BOTTOM, MOUTH
 from skilang.stdlib.common import TOOL_DOWN, MotionSkill, Status
-
-from skilang.model import Condition
 
 LATERAL_STIFFNESS = 500.0  # N/m in x and y; z is force-controlled (stiffness 0)
 ROT_STIFFNESS = 50.0  # Nm/rad

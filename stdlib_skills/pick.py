@@ -10,10 +10,10 @@ the lift (it slipped out or was never held).
 from __future__ import annotations
 
 import numpy as np
-from skilang.runtime.objects.base import GRASP
-from skilang.stdlib.common import MotionSkill, Status
 
 from skilang.model import Condition
+from skilang.runtime.objects.base import GRASP
+from skilang.stdlib.common import MotionSkill, Status
 
 PREGRASP_HEIGHT = 0.06  # m above the grasp point
 APPROACH_SPEED = 0.1  # m/s

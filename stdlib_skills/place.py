@@ -9,10 +9,10 @@ let go (no gripper) or when the object does not end within PLACE_TOLERANCE of th
 from __future__ import annotations
 
 import numpy as np
-from skilang.runtime.objects.base import BOTTOM
-from skilang.stdlib.common import MotionSkill, Status
 
 from skilang.model import Condition
+from skilang.runtime.objects.base import BOTTOM
+from skilang.stdlib.common import MotionSkill, Status
 
 ALIGN_HEIGHT = 0.02  # m above the location
 ALIGN_SPEED = 0.1  # m/s

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-from skilang.runtime.motion import LinearMotion
-from skilang.stdlib.common import TOOL_DOWN, MotionSkill, Status
 
 from skilang.model import Condition
+from skilang.runtime.motion import LinearMotion
+from skilang.stdlib.common import TOOL_DOWN, MotionSkill, Status
 
 STIFFNESS = 700.0  # N/m
 ROT_STIFFNESS = 50.0  # Nm/rad

@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from skilang.compiler import CompileResult, compile_file
 from skilang.runtime import contact
 from skilang.runtime.learning.evaluation import Evaluation, WorldOutcome
 from skilang.runtime.learning.records import (
@@ -32,8 +34,6 @@ from skilang.runtime.trace import (
     contact_peaks,
     robot_contact_force,
 )
-
-from skilang.compiler import CompileResult, compile_file
 
 ROOT = Path(__file__).resolve().parent.parent
 G = 9.81

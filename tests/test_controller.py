@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+
 from skilang.runtime.control import (
     CartesianImpedanceController,
     ControllerConfig,

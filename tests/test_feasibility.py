@@ -6,13 +6,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+
+from skilang.compiler import compile_file
+from skilang.model import Objective
 from skilang.runtime.learning.evaluation import Evaluation, WorldOutcome
 from skilang.runtime.learning.records import RunDirectory, RunDirectoryError
 from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.learning.summary import front_of, summary_dict
-
-from skilang.compiler import compile_file
-from skilang.model import Objective
 
 ROOT = Path(__file__).resolve().parent.parent
 OBJECTIVES = [Objective(name="insertion", direction="maximize", terms=[])]

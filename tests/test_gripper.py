@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+
 from skilang.runtime import contact, plugins
 from skilang.runtime.gripper import Gripper
 from skilang.runtime.mujoco_state import MujocoStateReader

@@ -20,7 +20,6 @@ import pytest
 from helpers import ROOT, peg_without_requirement
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from skilang.runtime.learning.records import RunSettings
 from test_lsp import RawClient
 
 from skilang.cli import main
@@ -28,6 +27,7 @@ from skilang.compiler import compile_file
 from skilang.frontend import task_hash
 from skilang.jsonio import MAX_DEPTH, JSONInputError, depth_exceeds, loads_bounded
 from skilang.lsp import MAX_BODY
+from skilang.runtime.learning.records import RunSettings
 
 # ---- the bounded reader -------------------------------------------------------------------
 

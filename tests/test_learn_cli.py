@@ -15,11 +15,11 @@ import pytest
 from helpers import skilang
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from skilang.runtime import cli_values as values
 from skilang.runtime.learning.cli import policy_parameters
 from skilang.runtime.learning.parameter_sets import policy_sets
 from skilang.runtime.learning.summary_file import SummaryError, read_summary
-
 from skilang.schema import LEARN_SETTINGS, MAX_EPISODE_S, MAX_SEED, MAX_WORKERS
 
 TASK = "tasks/peg_in_hole.sk"

@@ -22,6 +22,8 @@ from helpers import (
     peg_without_requirement,
     skilang,
 )
+
+from skilang.compiler import CompileResult, compile_file
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import Rates, run_episode
 from skilang.runtime.learning.evaluation import Problem, Request, evaluate
@@ -37,8 +39,6 @@ from skilang.runtime.learning.rewards import EpisodeView, compute
 from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.trace import Trace
 from skilang.runtime.world import sample_world
-
-from skilang.compiler import CompileResult, compile_file
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -84,10 +84,9 @@ def test_hypervolume_improvements_are_the_gain_of_adding_each_point() -> None:
 
 
 def test_hypervolume_curve_is_the_front_of_each_prefix() -> None:
+    from skilang.model import Objective
     from skilang.runtime.learning.evaluation import Evaluation
     from skilang.runtime.learning.summary import hypervolume_curve
-
-    from skilang.model import Objective
 
     rng = np.random.default_rng(4)
     objectives = [
@@ -290,6 +289,7 @@ def _synthetic(task_file: str, n: int, success: bool):  # type: ignore[no-untype
     assert compiled.task is not None
     world = sample_world(compiled.task, 0, 0)
     import mujoco
+
     from skilang.runtime.scene import build_scene
 
     scene = build_scene(compiled.task, world)

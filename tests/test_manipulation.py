@@ -10,11 +10,11 @@ import mujoco
 import numpy as np
 import pytest
 from helpers import ROOT, SEARCH, skilang
+
+from skilang.compiler import CompileResult, compile_file
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import run_episode
 from skilang.runtime.world import sample_world
-
-from skilang.compiler import CompileResult, compile_file
 
 pytestmark = pytest.mark.slow
 

@@ -10,15 +10,15 @@ import mujoco
 import numpy as np
 import pytest
 from helpers import ROOT
+
+from skilang import registry
+from skilang.frontend import check_file
+from skilang.model import TaskModel
 from skilang.runtime import objects
 from skilang.runtime.objects.base import BOTTOM, GRASP, MOUTH, TOP
 from skilang.runtime.objects.peg import PegBuilder
 from skilang.runtime.scene import build_scene, place_start
 from skilang.runtime.world import WorldError, nominal_world, sample_world
-
-from skilang import registry
-from skilang.frontend import check_file
-from skilang.model import TaskModel
 
 SORTING = """use stdlib.manipulation
 type MyPeg: Peg

@@ -61,7 +61,6 @@ def test_the_optimiser_back_ends_are_the_schema_s_optimisers(tmp_path: Path) -> 
     schema's declaration of its options (the one source the checker reads too)."""
     from skilang.runtime.learning.optimizers import BACKENDS, FAMILY, make_optimizer, resolve
     from skilang.runtime.learning.space import SearchSpace
-
     from skilang.schema import BUILTIN_OPTIMIZERS, DEFAULT_OPTIMIZER, OPTIMIZERS
 
     assert set(_own_entry_points(FAMILY.group)) == set(BUILTIN_OPTIMIZERS)
@@ -81,7 +80,6 @@ def test_the_reward_terms_are_the_schema_s_reward_terms() -> None:
     """skilang's reward terms are its entry points of `skilang.rewards`, each function
     carrying the schema's declaration of its arguments."""
     from skilang.runtime.learning.rewards import TERMS
-
     from skilang.schema import BUILTIN_REWARD_TERMS, REWARD_TERMS
 
     assert set(_own_entry_points(TERMS.group)) == set(BUILTIN_REWARD_TERMS) == set(REWARD_TERMS)
@@ -143,10 +141,10 @@ def test_each_builder_s_defaults_are_its_declared_shape_s() -> None:
     values is built with the shape's defaults: its extent where its pose is, a hole through
     the whole height, a tray's slots (radius, depth, the face they lie on)."""
     import mujoco
-    from skilang.runtime.objects import tray
-    from skilang.runtime.world import WorldInstance, WorldObjectState
 
     from skilang.plugins import OBJECT_PLUGINS, SHAPE_PLUGINS
+    from skilang.runtime.objects import tray
+    from skilang.runtime.world import WorldInstance, WorldObjectState
     from skilang.shapes import Box
 
     assert set(_own_entry_points(OBJECT_PLUGINS.group)) == set(

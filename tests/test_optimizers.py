@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from skilang.runtime.learning.optimizers import (
     Optimizer,
     OptimizerError,
@@ -35,7 +36,6 @@ from skilang.runtime.learning.optimizers.hypermapper_backend import (
 )
 from skilang.runtime.learning.optimizers.optuna_backend import OptunaOptimizer
 from skilang.runtime.learning.space import Params, SearchSpace
-
 from skilang.scenario import LearnableParameter
 
 HM = {"local_search_random_points": 50, "local_search_starting_points": 3}

@@ -18,9 +18,6 @@ from typing import Any
 
 import pytest
 from helpers import ROOT, peg_without_requirement
-from skilang.runtime.learning.loop import LearnError, learn
-from skilang.runtime.learning.records import RunSettings
-from skilang.runtime.learning.validation_file import write_validation
 
 from skilang.compiler import OUTPUT_FILES, compile_file
 from skilang.fileio import (
@@ -31,6 +28,9 @@ from skilang.fileio import (
     error_text,
 )
 from skilang.frontend import task_hash
+from skilang.runtime.learning.loop import LearnError, learn
+from skilang.runtime.learning.records import RunSettings
+from skilang.runtime.learning.validation_file import write_validation
 
 PUSH = str(ROOT / "tasks" / "push.sk")
 PEG = str(ROOT / "tasks" / "peg_in_hole.sk")

@@ -422,10 +422,9 @@ def test_every_family_has_one_declaration_and_skilang_registers_its_own() -> Non
     # the defaults are declared once, with their family, and are installed
     for family in FAMILIES.values():
         assert family.default is None or family.default in family.names(), family
+    from skilang.planners import DEFAULT_PLANNER
     from skilang.runtime import plugins as runtime_plugins
     from skilang.runtime import tools
-
-    from skilang.planners import DEFAULT_PLANNER
     from skilang.schema import DEFAULT_OPTIMIZER
 
     assert plugins.TOOL_PLUGINS.default == tools.DEFAULT_TOOL
@@ -609,6 +608,7 @@ def test_an_optimiser_registered_in_code_is_checked_and_made(tmp_path: Path) -> 
     """The optimiser family end to end in this process: its schema joins the compiler's table,
     its options are checked against it, `make_optimizer` makes it (and refuses a back end that
     makes no Optimizer)."""
+    from skilang.compiler import compile_file
     from skilang.runtime.learning.optimizers import (
         BACKENDS,
         Backend,
@@ -618,8 +618,6 @@ def test_an_optimiser_registered_in_code_is_checked_and_made(tmp_path: Path) -> 
     )
     from skilang.runtime.learning.optimizers.random_search import RandomOptimizer
     from skilang.runtime.learning.space import SearchSpace
-
-    from skilang.compiler import compile_file
 
     spec = TermSpec("mine", "random search under another name", {"n": ArgSpec("int", 1, minimum=1)})
     made = Backend(spec, lambda run: RandomOptimizer(run.space, run.n_objectives, run.seed, 2))
@@ -647,9 +645,9 @@ def test_an_optimiser_registered_in_code_is_checked_and_made(tmp_path: Path) -> 
 
 def test_a_reward_term_registered_in_code_is_computed() -> None:
     import numpy as np
-    from skilang.runtime.learning.rewards import EpisodeView, RewardError, TermValues, compute
 
     from skilang.model import RewardTerm
+    from skilang.runtime.learning.rewards import EpisodeView, RewardError, TermValues, compute
     from skilang.schema import specified
 
     @specified(TermSpec("constant", "a constant per step", {"value": ArgSpec("scalar", 1.0)}))

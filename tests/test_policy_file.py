@@ -14,6 +14,13 @@ from typing import Any
 
 import pytest
 from helpers import ROOT, learn_tiny, peg_without_requirement, skilang
+
+# the fake run directory of the validation tests: run.json, summary.json, pareto.csv
+from test_validate import PARAMS, _fake_run
+
+from skilang.bt.btcpp import BtcppExportError, to_btcpp_xml
+from skilang.compiler import CompileResult, compile_file
+from skilang.frontend import check_file
 from skilang.runtime import cli_values
 from skilang.runtime.learning.export import export_files, export_solution, policy_document
 from skilang.runtime.learning.parameter_sets import policy_sets
@@ -26,13 +33,6 @@ from skilang.runtime.learning.policy_file import (
     write_policy,
 )
 from skilang.runtime.learning.validation_file import wilson_interval
-
-# the fake run directory of the validation tests: run.json, summary.json, pareto.csv
-from test_validate import PARAMS, _fake_run
-
-from skilang.bt.btcpp import BtcppExportError, to_btcpp_xml
-from skilang.compiler import CompileResult, compile_file
-from skilang.frontend import check_file
 
 KEYS = {
     "format", "version", "task", "task_file", "task_hash", "run", "evaluation", "rank",

@@ -21,10 +21,10 @@ from helpers import (
     peg_without_requirement,
     skilang,
 )
-from skilang.runtime.learning.evaluation import Problem, Request, evaluate
-from skilang.runtime.learning.ray_executor import RayExecutor
 
 from skilang.compiler import CompileResult, compile_file
+from skilang.runtime.learning.evaluation import Problem, Request, evaluate
+from skilang.runtime.learning.ray_executor import RayExecutor
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.slow

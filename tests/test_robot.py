@@ -8,6 +8,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+
+from skilang.compiler import compile_file
 from skilang.runtime.episode import controller_model
 from skilang.runtime.mujoco_state import MujocoStateReader
 from skilang.runtime.robot import (
@@ -21,8 +23,6 @@ from skilang.runtime.robot import (
 )
 from skilang.runtime.scene import build_scene
 from skilang.runtime.world import sample_world
-
-from skilang.compiler import compile_file
 
 ROOT = Path(__file__).resolve().parent.parent
 TOL = 1e-8

@@ -17,6 +17,10 @@ import pytest
 from helpers import skilang
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from skilang.compiler import CompileResult, compile_file
+from skilang.frontend import check_file
+from skilang.model import TaskModel
 from skilang.runtime import plugins, render, robot, tools
 from skilang.runtime.runner import RunError, check_runnable, run_task
 from skilang.runtime.scene import OBJECT_PREFIX, StartError, build_scene, place_start
@@ -28,10 +32,6 @@ from skilang.runtime.world import (
     nominal_world,
     task_arm,
 )
-
-from skilang.compiler import CompileResult, compile_file
-from skilang.frontend import check_file
-from skilang.model import TaskModel
 
 ROOT = Path(__file__).resolve().parent.parent
 PEG = (ROOT / "tasks" / "peg_in_hole.sk").read_text()

@@ -24,6 +24,8 @@ import pytest
 from helpers import children, rows, skilang
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from skilang.compiler import compile_file
 from skilang.runtime.learning import records
 from skilang.runtime.learning.evaluation import Evaluation, WorldOutcome
 from skilang.runtime.learning.loop import LearnError, learn
@@ -34,8 +36,6 @@ from skilang.runtime.learning.records import (
     RunSettings,
 )
 from skilang.runtime.learning.space import SearchSpace
-
-from skilang.compiler import compile_file
 
 ROOT = Path(__file__).resolve().parent.parent
 PEG = str(ROOT / "tasks" / "peg_in_hole.sk")

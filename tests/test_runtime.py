@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from helpers import SEARCH, skilang
+
+from skilang.compiler import CompileResult, compile_file
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import run_episode
 from skilang.runtime.robot import POSITION_LIMITS, TORQUE_LIMITS, VELOCITY_LIMITS
 from skilang.runtime.world import sample_world
-
-from skilang.compiler import CompileResult, compile_file
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.slow

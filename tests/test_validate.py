@@ -13,6 +13,7 @@ import pytest
 from helpers import ROOT, learn_tiny, peg_without_requirement, skilang
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from skilang.runtime.learning.records import RunSettings
 from skilang.runtime.learning.validation import SEED_OFFSET, derived_seed, validate
 from skilang.runtime.learning.validation_file import (

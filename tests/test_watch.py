@@ -17,6 +17,9 @@ import numpy as np
 import py_trees
 import pytest
 from helpers import ROOT, SEARCH, skilang
+
+from skilang.bt.pytrees_builder import build_pytrees
+from skilang.compiler import compile_file
 from skilang.runtime import render
 from skilang.runtime.episode import EpisodeResult
 from skilang.runtime.runner import RunError, run_task
@@ -30,9 +33,6 @@ from skilang.runtime.watch_series import (
     watched_episode,
 )
 from skilang.runtime.world import WorldInstance, sample_world
-
-from skilang.bt.pytrees_builder import build_pytrees
-from skilang.compiler import compile_file
 
 PEG = str(ROOT / "tasks" / "peg_in_hole.sk")
 PUSH = str(ROOT / "tasks" / "push.sk")

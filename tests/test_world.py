@@ -7,13 +7,13 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+
+from skilang.frontend import check_file
+from skilang.model import TaskModel
 from skilang.runtime.objects.base import MOUTH
 from skilang.runtime.objects.hole_box import HOLE_SEGMENTS
 from skilang.runtime.scene import build_scene
 from skilang.runtime.world import nominal_world, sample_world
-
-from skilang.frontend import check_file
-from skilang.model import TaskModel
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -66,6 +66,7 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
 
+    from skilang.compiler import compile_file
     from skilang.runtime.learning.assessment import (
         assess,
         planner_baseline,
@@ -78,8 +79,6 @@ def main() -> int:
     from skilang.runtime.learning.records import RunDirectory
     from skilang.runtime.learning.validation_file import chosen
     from skilang.runtime.world import start_names
-
-    from skilang.compiler import compile_file
 
     task_file = str(ROOT / "tasks" / f"{args.task}.sk")
     out = args.out or ROOT / "runs" / "experiments" / args.task

@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterator
 
 import mujoco
 import numpy as np
+
 from skilang.runtime.control.controller import CartesianImpedanceController, ControllerConfig
 from skilang.runtime.control.impedance import ImpedanceTarget
 from skilang.runtime.robot import HOME, IIWA14_XML, TORQUE_LIMITS, RobotModel

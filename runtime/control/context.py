@@ -19,6 +19,7 @@ through scipy cost more than the arithmetic.
 from __future__ import annotations
 
 import numpy as np
+
 from skilang.runtime.control import kernels
 from skilang.runtime.robot import NQ, RobotState
 

@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 import numpy.typing as npt
+
 from skilang.runtime.control import kernels
 from skilang.runtime.robot import HOME, NQ, RobotState
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import enum
 
 import numpy as np
+
 from skilang.runtime.control import kernels
 from skilang.runtime.robot import NQ
 

@@ -31,6 +31,7 @@ import osqp
 import osqp.ext_builtin
 from scipy import sparse
 from scipy.linalg import lapack
+
 from skilang.runtime.control.limits.limit import Limit
 from skilang.runtime.control.problem import QPProblem, RowSpace
 from skilang.runtime.robot import NQ

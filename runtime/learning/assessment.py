@@ -19,6 +19,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from skilang.compiler import CompileResult
+from skilang.fileio import atomic_write
 from skilang.runtime.learning.evaluation import Evaluation, Problem, Request
 from skilang.runtime.learning.executor import make_executor
 from skilang.runtime.learning.objectives import mean_objectives
@@ -26,9 +29,6 @@ from skilang.runtime.learning.parameter_sets import ParameterSet
 from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.runner import check_runnable
 from skilang.runtime.world import StartSet, start_names
-
-from skilang.compiler import CompileResult
-from skilang.fileio import atomic_write
 
 
 def planner_baseline(compiled: CompileResult) -> ParameterSet:

@@ -9,9 +9,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from skilang.runtime import cli_values as values
-
 from skilang.cli import long_running
+from skilang.runtime import cli_values as values
 from skilang.schema import MAX_WORKERS, OPTIMIZERS
 
 
@@ -299,11 +298,10 @@ def _check_run_task(spec: str, task_file: str, warn: Callable[[str], None] | Non
     """Refuses (ValueError) to run a solution of the run `spec` names (DIR#K) on `task_file`
     when that task changed since the run learned on it; a run without a recorded hash gets a
     warning. A task that does not check is left to the run, which reports its diagnostics."""
-    from skilang.runtime.learning.policy_file import changed_task
-    from skilang.runtime.learning.records import SETTINGS, RunDirectory
-
     from skilang.diagnostics import printable
     from skilang.frontend import check_file
+    from skilang.runtime.learning.policy_file import changed_task
+    from skilang.runtime.learning.records import SETTINGS, RunDirectory
 
     folder = Path(spec.rpartition("#")[0])
     settings = RunDirectory.read_settings(folder)  # RunDirectoryError: a ValueError
@@ -377,6 +375,8 @@ def register_evaluate(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from skilang.compiler import compile_file
+    from skilang.diagnostics import render_text
     from skilang.runtime.learning.assessment import (
         assess,
         planner_baseline,
@@ -385,9 +385,6 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     )
     from skilang.runtime.learning.parameter_sets import policy_sets
     from skilang.runtime.runner import RunError
-
-    from skilang.compiler import compile_file
-    from skilang.diagnostics import render_text
 
     compiled = compile_file(args.file)
     if not compiled.ok or compiled.scenario is None or compiled.task is None:

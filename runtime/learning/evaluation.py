@@ -15,15 +15,14 @@ import time
 import traceback
 from dataclasses import dataclass
 
+from skilang.bt.spec import TreeSpec
+from skilang.model import TaskModel
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import Rates, run_episode
 from skilang.runtime.learning.objectives import episode_objectives, mean_objectives
 from skilang.runtime.learning.space import Params
 from skilang.runtime.trace import contact_peaks
 from skilang.runtime.world import StartSet, WorldError, sample_world
-
-from skilang.bt.spec import TreeSpec
-from skilang.model import TaskModel
 from skilang.scenario import Scenario
 
 

@@ -13,6 +13,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
+
+from skilang.diagnostics import printable
+from skilang.frontend import task_hash
 from skilang.runtime.learning.parameter_sets import policy_sets
 from skilang.runtime.learning.policy_file import (
     FORMAT,
@@ -28,9 +31,6 @@ from skilang.runtime.learning.records import RunDirectory, atomic_write, setting
 from skilang.runtime.learning.summary_file import read_summary
 from skilang.runtime.learning.validation import check_same_task, run_task
 from skilang.runtime.learning.validation_file import front_validations
-
-from skilang.diagnostics import printable
-from skilang.frontend import task_hash
 
 if TYPE_CHECKING:
     from skilang.compiler import CompileResult

@@ -40,10 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
+    from skilang.fileio import atomic_write, check_output, error_text
     from skilang.runtime.learning.export import export_solution
     from skilang.runtime.learning.policy_file import write_policy
-
-    from skilang.fileio import atomic_write, check_output, error_text
 
     folder, sep, which = args.solution.rpartition("#")
     if not sep or not folder or not re.fullmatch(r"[0-9]{1,18}|chosen", which):

@@ -31,6 +31,11 @@ from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
+
+from skilang.compiler import OUTPUT_FILES, CompileResult, compile_file, write_outputs
+from skilang.fileio import error_text
+from skilang.frontend import task_hash
+from skilang.plugins import PluginError
 from skilang.runtime.learning.evaluation import Evaluation, Problem, Request, WorldOutcome
 from skilang.runtime.learning.executor import Executor, make_executor
 from skilang.runtime.learning.optimizers import make_optimizer, resolve
@@ -58,11 +63,6 @@ from skilang.runtime.learning.summary import (
     write_summary,
 )
 from skilang.runtime.runner import RunError, check_runnable
-
-from skilang.compiler import OUTPUT_FILES, CompileResult, compile_file, write_outputs
-from skilang.fileio import error_text
-from skilang.frontend import task_hash
-from skilang.plugins import PluginError
 from skilang.scenario import Scenario
 from skilang.schema import OPTIMIZERS, ArgSpec
 

@@ -13,10 +13,10 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
-from skilang.runtime.episode import EpisodeResult
-from skilang.runtime.learning.rewards import EpisodeView, compute
 
 from skilang.model import Objective, TaskModel
+from skilang.runtime.episode import EpisodeResult
+from skilang.runtime.learning.rewards import EpisodeView, compute
 
 #: Seconds per reward step (the tree's tick period in SkiREIL).
 REWARD_STEP_S = 0.1

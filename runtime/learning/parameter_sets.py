@@ -13,13 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from skilang.diagnostics import printable
 from skilang.runtime.cli_values import is_policy_file
 from skilang.runtime.learning.policy_file import check_policy, read_policy
 from skilang.runtime.learning.space import Params
 from skilang.runtime.learning.summary_file import SUMMARY, SummaryError, read_summary
 from skilang.runtime.learning.validation_file import ValidateError, chosen, read_validation
-
-from skilang.diagnostics import printable
 
 if TYPE_CHECKING:
     from skilang.compiler import CompileResult

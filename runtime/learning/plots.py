@@ -10,10 +10,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from skilang.runtime.learning.evaluation import Evaluation
-from skilang.runtime.learning.summary import Front
 
 from skilang.model import Objective
+from skilang.runtime.learning.evaluation import Evaluation
+from skilang.runtime.learning.summary import Front
 
 
 def write_plots(

@@ -40,10 +40,10 @@ from pydantic import (
     StrictStr,
     ValidationError,
 )
-from skilang.runtime.learning.records import atomic_write, read_json_file, settings_error
 
 from skilang.diagnostics import printable
 from skilang.frontend import task_hash
+from skilang.runtime.learning.records import atomic_write, read_json_file, settings_error
 from skilang.units import DIMENSIONLESS, UnitError, dim_name, parse_unit, si_dim
 
 if TYPE_CHECKING:

@@ -50,14 +50,14 @@ from pydantic import (
     ValidationInfo,
     field_validator,
 )
-from skilang.runtime.learning.evaluation import Evaluation, WorldOutcome
-from skilang.runtime.learning.executor import EXECUTORS
-from skilang.runtime.learning.optimizers import BACKENDS, OptimizerError, check_options, resolve
-from skilang.runtime.learning.space import Params, SearchSpace
 
 from skilang import fileio
 from skilang.diagnostics import shortened
 from skilang.jsonio import JSONInputError, kind_of, read_json_bounded
+from skilang.runtime.learning.evaluation import Evaluation, WorldOutcome
+from skilang.runtime.learning.executor import EXECUTORS
+from skilang.runtime.learning.optimizers import BACKENDS, OptimizerError, check_options, resolve
+from skilang.runtime.learning.space import Params, SearchSpace
 from skilang.schema import MAX_COUNT, MAX_EPISODE_S, MAX_SEED, MAX_WORKERS
 
 EVALUATIONS = "evaluations.csv"

@@ -22,12 +22,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from skilang.runtime import objects
-from skilang.runtime.episode import EpisodeResult
-from skilang.runtime.world import WorldError, WorldInstance
 
 from skilang.model import RewardTerm, TaskModel
 from skilang.plugins import REWARD_PLUGINS, PluginError, PluginFamily, UnknownPlugin
+from skilang.runtime import objects
+from skilang.runtime.episode import EpisodeResult
+from skilang.runtime.world import WorldError, WorldInstance
 from skilang.schema import BUILTIN_REWARD_TERMS, specified
 
 

@@ -27,6 +27,9 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from skilang.compiler import CompileResult, compile_file
+from skilang.diagnostics import printable, render_text
+from skilang.fileio import check_output, error_text
 from skilang.runtime.learning.assessment import assess
 from skilang.runtime.learning.parameter_sets import policy_sets
 from skilang.runtime.learning.policy_file import changed_task
@@ -42,10 +45,6 @@ from skilang.runtime.learning.validation_file import (
 )
 from skilang.runtime.runner import RunError
 from skilang.runtime.world import StartSet
-
-from skilang.compiler import CompileResult, compile_file
-from skilang.diagnostics import printable, render_text
-from skilang.fileio import check_output, error_text
 
 #: Added to a run's seed (mod 2^32) for the default validation seed: never the run's own, and
 #: far from the small seeds runs and evaluations are usually given (0, 1, 1000, ...).

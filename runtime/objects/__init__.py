@@ -12,11 +12,11 @@ without a scene. See runtime/objects/base.py.
 from __future__ import annotations
 
 import numpy as np
-from skilang.runtime.objects.base import ORIGIN, ObjectBuilder, ObjectGeometry
-from skilang.runtime.world import WorldError, WorldInstance
 
 from skilang.model import TaskModel
 from skilang.plugins import OBJECT_PLUGINS, PluginError, PluginFamily
+from skilang.runtime.objects.base import ORIGIN, ObjectBuilder, ObjectGeometry
+from skilang.runtime.world import WorldError, WorldInstance
 
 #: The object builders, by type name (the plug-in family of skilang/plugins.py).
 BUILDERS: PluginFamily[ObjectBuilder] = OBJECT_PLUGINS

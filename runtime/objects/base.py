@@ -24,9 +24,9 @@ from typing import Protocol
 
 import mujoco
 import numpy as np
+
 from skilang.runtime import contact
 from skilang.runtime.world import WorldInstance
-
 from skilang.shapes import Box
 
 ORIGIN, TOP, BOTTOM, CENTER, MOUTH, GRASP = "origin", "top", "bottom", "center", "mouth", "grasp"

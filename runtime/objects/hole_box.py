@@ -14,6 +14,7 @@ import math
 
 import mujoco
 import numpy as np
+
 from skilang.runtime.objects.base import (
     MOUTH,
     ObjectGeometry,
@@ -24,7 +25,6 @@ from skilang.runtime.objects.base import (
     object_name,
 )
 from skilang.runtime.world import WorldInstance
-
 from skilang.shapes import HOLE_BOX, HOLE_BOX_HOLE
 
 HOLE_SEGMENTS = 20

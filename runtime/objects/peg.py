@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+
 from skilang.runtime import contact
 from skilang.runtime.objects.base import (
     BOTTOM,
@@ -24,7 +25,6 @@ from skilang.runtime.objects.base import (
     set_inertia,
 )
 from skilang.runtime.world import WorldInstance
-
 from skilang.shapes import PEG
 
 DEFAULT_MASS = 0.05  # kg

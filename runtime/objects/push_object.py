@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+
 from skilang.runtime import contact
 from skilang.runtime.objects.base import (
     CENTER,
@@ -22,7 +23,6 @@ from skilang.runtime.objects.base import (
     set_inertia,
 )
 from skilang.runtime.world import WorldInstance
-
 from skilang.shapes import PUSH_OBJECT
 
 DEFAULT_MASS = 0.5  # kg

@@ -9,6 +9,7 @@ world with a table of its own gets no default table from the scene (its geometry
 from __future__ import annotations
 
 import mujoco
+
 from skilang.runtime.objects.base import (
     SUPPORTS,
     ObjectGeometry,
@@ -18,7 +19,6 @@ from skilang.runtime.objects.base import (
     object_name,
 )
 from skilang.runtime.world import WorldInstance
-
 from skilang.shapes import TABLE
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+
 from skilang.runtime.objects.base import (
     ObjectGeometry,
     add_box,
@@ -20,7 +21,6 @@ from skilang.runtime.objects.base import (
     object_name,
 )
 from skilang.runtime.world import WorldInstance
-
 from skilang.shapes import TRAY, TRAY_SLOTS
 
 COLLAR = 0.004  # m: radial thickness of a slot's collar

@@ -5,6 +5,7 @@ from __future__ import annotations
 import abc
 
 import numpy as np
+
 from skilang.runtime.control.context import ControlContext
 from skilang.runtime.control.problem import QPProblem, RowSpace
 from skilang.runtime.robot import NQ

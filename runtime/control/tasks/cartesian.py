@@ -18,6 +18,7 @@ one of them.
 from __future__ import annotations
 
 import numpy as np
+
 from skilang.runtime.control import kernels
 from skilang.runtime.control.context import ControlContext
 from skilang.runtime.control.impedance import ImpedanceTarget, impedance_wrench

@@ -15,6 +15,7 @@ w only sets how the two trade off once a limit is active (small w: the task wins
 from __future__ import annotations
 
 import numpy as np
+
 from skilang.runtime.control import kernels
 from skilang.runtime.control.context import ControlContext
 from skilang.runtime.control.impedance import ImpedanceTarget, nullspace_torque

@@ -15,6 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from skilang.plugins import OPTIMIZER_PLUGINS, NameList, PluginError, PluginFamily
 from skilang.runtime.learning.optimizers.base import (
     Backend,
     Losses,
@@ -26,8 +27,6 @@ from skilang.runtime.learning.optimizers.base import (
     Violation,
 )
 from skilang.runtime.learning.space import SearchSpace
-
-from skilang.plugins import OPTIMIZER_PLUGINS, NameList, PluginError, PluginFamily
 from skilang.schema import DEFAULT_OPTIMIZER, OPTIMIZERS
 
 #: The optimiser back ends, by name.

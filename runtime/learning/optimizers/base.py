@@ -38,8 +38,8 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-from skilang.runtime.learning.space import Params, SearchSpace, Value
 
+from skilang.runtime.learning.space import Params, SearchSpace, Value
 from skilang.schema import TermSpec
 
 

@@ -46,6 +46,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.stats import norm, qmc
+
 from skilang.runtime.learning.optimizers.base import (
     Backend,
     Losses,
@@ -58,7 +59,6 @@ from skilang.runtime.learning.optimizers.base import (
 from skilang.runtime.learning.pareto import hypervolume_improvements_2d, pareto_indices
 from skilang.runtime.learning.space import Params, SearchSpace
 from skilang.runtime.threads import one_blas_thread
-
 from skilang.schema import BUILTIN_OPTIMIZERS
 
 if TYPE_CHECKING:

@@ -46,6 +46,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from skilang.jsonio import JSONInputError, loads_bounded
 from skilang.runtime.learning.optimizers import hypermapper_child
 from skilang.runtime.learning.optimizers.base import (
     Backend,
@@ -57,8 +59,6 @@ from skilang.runtime.learning.optimizers.base import (
     Violation,
 )
 from skilang.runtime.learning.space import Params, SearchSpace
-
-from skilang.jsonio import JSONInputError, loads_bounded
 from skilang.schema import BUILTIN_OPTIMIZERS
 
 

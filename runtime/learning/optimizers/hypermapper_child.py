@@ -28,11 +28,11 @@ import sys
 from typing import Any, TextIO
 
 import numpy as np
+
+from skilang.jsonio import loads_bounded, read_json_bounded
 from skilang.runtime.learning.optimizers.base import derived_seed
 from skilang.runtime.lifetime import die_with_parent
 from skilang.runtime.threads import single_threaded_blas
-
-from skilang.jsonio import loads_bounded, read_json_bounded
 
 #: The name of HyperMapper's feasibility output (`feasible_output`) in the scenario and data.
 FEASIBLE = "feasible"

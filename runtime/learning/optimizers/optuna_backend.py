@@ -31,6 +31,7 @@ from optuna.distributions import (
     FloatDistribution,
     IntDistribution,
 )
+
 from skilang.runtime.learning.optimizers.base import (
     Backend,
     Losses,
@@ -42,7 +43,6 @@ from skilang.runtime.learning.optimizers.base import (
     derived_seed,
 )
 from skilang.runtime.learning.space import Params, SearchSpace
-
 from skilang.schema import BUILTIN_OPTIMIZERS
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)

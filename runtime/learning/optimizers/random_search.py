@@ -7,6 +7,7 @@ is measured against."""
 from __future__ import annotations
 
 import numpy as np
+
 from skilang.runtime.learning.optimizers.base import (
     Backend,
     Losses,
@@ -16,7 +17,6 @@ from skilang.runtime.learning.optimizers.base import (
     Violation,
 )
 from skilang.runtime.learning.space import Params, SearchSpace, Value
-
 from skilang.schema import BUILTIN_OPTIMIZERS
 
 #: How far past the observed results a resumed run looks for the index of an observed draw:
