@@ -257,6 +257,7 @@ def _first_event(lines) -> dict:  # type: ignore[no-untyped-def]
     raise AssertionError("no event")
 
 
+@pytest.mark.slow
 def test_the_cli_has_serve_help() -> None:
     r = skilang("serve", "--help")
     assert r.returncode == 0 and "127.0.0.1" in r.stdout
@@ -662,6 +663,7 @@ def _one_record() -> Path:
     return ROOT / "docs" / "results" / "paper" / "peg_in_hole" / "run-0"
 
 
+@pytest.mark.slow
 def test_every_committed_record_opens(tmp_path: Path) -> None:
     names = committed_records(tmp_path)
     assert len(names) >= 100 and not any((tmp_path / n / "scenario.json").exists() for n in names)
@@ -698,6 +700,7 @@ def _clone_of_one_record(into: Path, task_file: str, with_tasks: bool = True) ->
     return run.relative_to(into).as_posix()
 
 
+@pytest.mark.slow
 def test_a_task_path_from_another_machine_is_followed_relative_to_the_run(tmp_path: Path) -> None:
     clone = tmp_path / "clone"
     name = _clone_of_one_record(clone, "/home/someone/skilang/tasks/peg_in_hole.sk")

@@ -293,6 +293,7 @@ def feasibility_margin(ctrl: CartesianImpedanceController) -> float:
     return float(t.value) if prob.status == "optimal" else -np.inf
 
 
+@pytest.mark.slow
 def test_osqp_agrees_with_cvxpy(robot: RobotModel) -> None:
     """>= 500 random states/targets, most with active limits: OSQP (warm-started across
     unrelated problems, polished) and the cvxpy/Clarabel reference give the same ddq, the same

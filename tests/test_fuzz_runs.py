@@ -92,6 +92,7 @@ VALUED = {
 
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
+@pytest.mark.slow
 def test_any_option_value_parses_or_is_a_usage_error(data: st.DataObject) -> None:
     """Every value-taking option of every command, given any value: the parser accepts it or
     exits with status 2 and a message; no other exception."""

@@ -280,6 +280,7 @@ def _in_process(argv: list[str]) -> tuple[int, str]:
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 @given(data=st.data())
+@pytest.mark.slow
 def test_every_reader_refuses_a_hostile_file_cleanly_and_writes_nothing(
     run_dir: Path, tmp_path: Path, name: str, data: st.DataObject
 ) -> None:
@@ -304,6 +305,7 @@ def test_every_reader_refuses_a_hostile_file_cleanly_and_writes_nothing(
 
 
 @pytest.mark.parametrize("name", list(READERS))
+@pytest.mark.slow
 def test_the_nested_file_of_the_finding_is_one_error_line_from_each_command(
     run_dir: Path, name: str
 ) -> None:

@@ -179,6 +179,7 @@ def test_policy_specs(tmp_path: Path) -> None:
         policy_parameters(f"{tmp_path}#0")
 
 
+@pytest.mark.slow
 def test_pareto_end_to_end(tmp_path: Path) -> None:
     r = skilang("pareto", str(tmp_path))
     assert r.returncode == 1 and r.stderr.startswith("error: ") and "no such file" in r.stderr
@@ -206,6 +207,7 @@ def test_learn_refuses_bad_values_end_to_end(args: list[str], tmp_path: Path) ->
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.slow
 def test_learn_refuses_a_file_or_a_bad_option_value(tmp_path: Path) -> None:
     afile = tmp_path / "file"
     afile.write_text("")
@@ -220,6 +222,7 @@ def test_learn_refuses_a_file_or_a_bad_option_value(tmp_path: Path) -> None:
     assert r.stderr.startswith("error: ") and "cma" in r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_run_policy_end_to_end(tmp_path: Path) -> None:
     (tmp_path / "summary.json").write_text("{}")
     for spec in (f"{tmp_path}#0", f"{tmp_path}#x", f"{tmp_path / 'nope'}#0"):
@@ -228,6 +231,7 @@ def test_run_policy_end_to_end(tmp_path: Path) -> None:
         assert "error" in r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_options_the_chosen_optimiser_does_not_take_are_refused(tmp_path: Path) -> None:
     """`--options` of another back end used to be stored in run.json and ignored: now an
     error listing the keys the chosen one takes, before anything is written."""
@@ -251,6 +255,7 @@ def test_options_the_chosen_optimiser_does_not_take_are_refused(tmp_path: Path) 
     assert r.returncode == 1 and "drop --optimizer and --options" in r.stderr
 
 
+@pytest.mark.slow
 def test_the_learn_blocks_options_of_an_overridden_optimiser_are_not_stored(
     tmp_path: Path,
 ) -> None:

@@ -128,6 +128,7 @@ def test_initial_design_follows_the_priors(peg: CompileResult) -> None:
 
 
 @pytest.mark.parametrize("backend", ["random", "optuna", "hypermapper"])
+@pytest.mark.slow
 def test_backends_ask_and_tell_in_batches(peg: CompileResult, backend: str, tmp_path: Path) -> None:
     """Every back end suggests in-range points in batches, learns from results, survives a
     constant objective and failed evaluations, and starts from the same prior design."""

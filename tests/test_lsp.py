@@ -444,6 +444,7 @@ def _big_task(n: int) -> str:
     return f"type Block\npredicate clear(x: Block)\nworld {{\n{objects}{facts}}}\ngoal clear(b0)\n"
 
 
+@pytest.mark.slow
 def test_requests_are_answered_while_a_large_document_is_checked(
     raw_client: RawClient, tmp_path: Path
 ) -> None:

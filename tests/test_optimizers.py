@@ -117,6 +117,7 @@ BACKENDS = [
 
 @pytest.mark.parametrize("problem", [_plain, _constrained], ids=["plain", "constrained"])
 @pytest.mark.parametrize(("name", "options"), BACKENDS)
+@pytest.mark.slow
 def test_same_seed_same_suggestions_and_a_resume_continues_them(
     name: str, options: dict[str, object], problem: Problem, tmp_path: Path
 ) -> None:
@@ -197,6 +198,7 @@ def test_hypermapper_works_from_a_relative_directory(
     assert "optimization iteration" in log
 
 
+@pytest.mark.slow
 def test_a_hypermapper_child_that_cannot_run_fails_with_its_reason(tmp_path: Path) -> None:
     opt = HyperMapperOptimizer(
         _space(), 2, 1, 2, budget=4, model="no_such_model", workdir=tmp_path / "hm"
@@ -305,6 +307,7 @@ def _followed(name: str, options: dict[str, object], n: int, workdir: Path) -> f
 
 
 @pytest.mark.parametrize(("name", "options", "n"), LEARNERS)
+@pytest.mark.slow
 def test_a_model_based_back_end_proposes_where_its_results_are_good(
     name: str, options: dict[str, object], n: int, tmp_path: Path
 ) -> None:
@@ -328,6 +331,7 @@ def _feasible_share(
 
 
 @pytest.mark.parametrize(("name", "options", "n"), LEARNERS)
+@pytest.mark.slow
 def test_the_violation_steers_proposals_into_the_feasible_region(
     name: str, options: dict[str, object], n: int, tmp_path: Path
 ) -> None:

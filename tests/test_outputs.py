@@ -285,6 +285,7 @@ def test_a_fifo_as_a_run_output_is_refused_before_anything_runs(
     assert time.monotonic() - t0 < 30 and fifo.is_fifo()
 
 
+@pytest.mark.slow
 def test_a_series_on_a_full_disk_names_its_file_and_leaves_none(tmp_path: Path) -> None:
     with _full_tmpfs(tmp_path / "disk") as disk:
         series = disk / "series.json"
@@ -346,6 +347,7 @@ def test_a_validation_into_a_fifo_is_refused_before_the_solutions_run(fake_run: 
     assert sorted(os.listdir(fake_run)) == before  # no validation-workers.log either
 
 
+@pytest.mark.slow
 def test_a_video_on_a_full_disk_names_its_file_and_leaves_none(tmp_path: Path) -> None:
     from skilang.runtime import render
 

@@ -17,6 +17,7 @@ from pathlib import Path
 from types import ModuleType
 
 import networkx as nx
+import pytest
 from helpers import ROOT
 
 #: Folder of each installed namespace, as pyproject's package-dir maps it.
@@ -127,6 +128,7 @@ sys.exit(1 if bad else 0)
     assert r.returncode == 0, r.stdout + r.stderr
 
 
+@pytest.mark.slow
 def test_importing_skilang_changes_nothing_in_the_environment() -> None:
     """Every module of the compiler, the runtime and the standard library imported: the
     process environment is as it was (the runtime used to set OPENBLAS_NUM_THREADS)."""

@@ -232,6 +232,7 @@ def test_fast_downward_memory_budget_ends_the_improvement() -> None:
     assert_valid(capped, pddl)
 
 
+@pytest.mark.slow
 def test_a_timeout_that_cuts_the_improvement_is_reported() -> None:
     task = task_of(blocksworld_gen.instance(18, 0))
     pddl = emit_pddl(task)
@@ -245,6 +246,7 @@ def test_a_timeout_that_cuts_the_improvement_is_reported() -> None:
     assert "1.5 s" in cut.message() and f"{len(plan.steps)} steps" in cut.message()
 
 
+@pytest.mark.slow
 def test_a_timeout_that_cuts_the_a_star_phase_keeps_the_greedy_plan() -> None:
     # 1 GiB lets the A* phase run for many seconds on 18 blocks: the limit falls inside it.
     task = task_of(blocksworld_gen.instance(18, 0))
@@ -257,6 +259,7 @@ def test_a_timeout_that_cuts_the_a_star_phase_keeps_the_greedy_plan() -> None:
     assert cut.phase == "A* (phase 2 of 6)" and cut.cost == len(first.steps)
 
 
+@pytest.mark.slow
 def test_compile_reports_a_cut_search_as_warning_w105(tmp_path: Path) -> None:
     text = blocksworld_gen.instance(18, 0)
     result = compile_file(str(tmp_path / "bw.sk"), text=text, timeout_s=1.5)

@@ -332,6 +332,7 @@ def test_an_installed_shape_is_checked_without_a_builder_or_the_runtime(
     assert r.returncode == 0, r.stderr
 
 
+@pytest.mark.slow
 def test_an_installed_planner_plans_for_compile(myplug: Path, tmp_path: Path) -> None:
     r = _skilang(
         myplug, "compile", "tasks/gripper.sk", "--planner", "bfs", "--out", str(tmp_path / "out"),
@@ -664,6 +665,7 @@ def test_a_reward_term_registered_in_code_is_computed() -> None:
         compute(view, RewardTerm(name="constant"))
 
 
+@pytest.mark.slow
 def test_a_broken_installed_optimiser_is_an_error_not_a_traceback(tmp_path: Path) -> None:
     """An installed back end that cannot be imported: `learn` names it and stops; the other
     back ends' options still parse, and `check` reports it at the task's optimiser line."""

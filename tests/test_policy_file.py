@@ -312,6 +312,7 @@ def test_the_xml_holds_the_learned_values(tmp_path: Path) -> None:
 # ---- the command line ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_export_bad_inputs_are_one_error_line(exported: tuple[Path, Path, Path]) -> None:
     run, task, path = exported
     for args, fragment in [
@@ -368,6 +369,7 @@ def test_export_a_real_run_and_run_it(tmp_path: Path) -> None:
     assert entry["params"] == front[0]["params"] and entry["source"]["policy_file"] == str(policy)
 
 
+@pytest.mark.slow
 def test_run_policy_dir_k_checks_the_task_hash_as_a_policy_file_does(tmp_path: Path) -> None:
     """`run --policy DIR#K` used to run an edited task without a word: the task's content
     hash must be the one run.json recorded when the run learned (a run made before it was

@@ -305,6 +305,7 @@ def test_bad_requests_are_refused_before_anything_runs(tmp_path: Path) -> None:
         validate(empty, worlds=1)
 
 
+@pytest.mark.slow
 def test_bad_inputs_end_to_end(tmp_path: Path) -> None:
     r = skilang("validate", str(tmp_path / "nope"))
     assert r.returncode == 2 and "no such directory" in r.stderr and "Traceback" not in r.stderr

@@ -180,6 +180,7 @@ def test_an_unknown_start_is_refused_naming_the_choices() -> None:
     )
 
 
+@pytest.mark.slow
 def test_bad_start_and_video_options_are_one_line_errors(tmp_path: Path) -> None:
     r = skilang("run", PUSH, "--start", "nowhere", "--episode", "0.2")
     assert r.returncode == 1 and "Traceback" not in r.stderr
