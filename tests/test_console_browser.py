@@ -160,16 +160,38 @@ def test_learning_progress_updates_without_a_reload(
     shot(browser, shots, "progress")
 
 
+def click(browser: Any, element_id: str) -> None:
+    """Clicks the element `element_id`, found again if a live update redrew it in between
+    (the run's event stream redraws the view when the record's files change)."""
+    from selenium.common.exceptions import StaleElementReferenceException
+
+    for _ in range(20):
+        try:
+            browser.find_element("id", element_id).click()
+            return
+        except StaleElementReferenceException:
+            time.sleep(0.25)
+    browser.find_element("id", element_id).click()
+
+
 def _click_front_point(browser: Any, url: str, learned: str) -> None:
+    from selenium.common.exceptions import StaleElementReferenceException
     from selenium.webdriver.common.action_chains import ActionChains
 
     browser.get(url + f"#/run/{learned}::front")
     wait_for(browser, "document.querySelector('#front-plot')?.dataset.ready > 0")
-    point = browser.find_elements(
-        "css selector", "#front-plot .scatterlayer .trace:last-child .point"
-    )
-    assert point, "the front has no point"
-    ActionChains(browser).move_to_element(point[0]).click().perform()
+    # the view redraws the plot when the record's files change (the run's last writes, its
+    # plots): a point found just before a redraw is gone when clicked, so find it again
+    for _ in range(20):
+        point = browser.find_elements(
+            "css selector", "#front-plot .scatterlayer .trace:last-child .point"
+        )
+        assert point, "the front has no point"
+        try:
+            ActionChains(browser).move_to_element(point[0]).click().perform()
+            break
+        except StaleElementReferenceException:
+            time.sleep(0.25)
     wait_for(
         browser, "document.querySelector('#detail-title')?.textContent.startsWith('Evaluation #')"
     )
@@ -189,7 +211,7 @@ def test_a_watch_run_gives_a_playable_video(
     browser: Any, url: str, learned: str, shots: Path
 ) -> None:
     _click_front_point(browser, url, learned)
-    browser.find_element("id", "watch-go").click()
+    click(browser, "watch-go")
     wait_for(browser, "location.hash.endsWith('::watch')")
     state = wait_for(
         browser,
@@ -209,7 +231,7 @@ def test_an_exported_policy_runs_with_skilang_run(
     browser: Any, url: str, learned: str, served: Path, shots: Path
 ) -> None:
     _click_front_point(browser, url, learned)
-    browser.find_element("id", "export-go").click()
+    click(browser, "export-go")
     policy = wait_for(browser, "document.querySelector('#policy-link')?.textContent")
     shot(browser, shots, "export")
     ran = skilang("run", str(served / "tasks" / "peg.sk"), "--policy", str(served / policy),
@@ -221,12 +243,12 @@ def test_a_ticked_solution_is_validated_with_its_interval(
     browser: Any, url: str, learned: str, shots: Path
 ) -> None:
     _click_front_point(browser, url, learned)
-    browser.find_element("id", "pick-validate").click()
+    click(browser, "pick-validate")
     assert "solutions" in browser.find_element("id", "validate-picked").text
     worlds = browser.find_element("id", "validate-worlds")
     worlds.clear()
     worlds.send_keys("2")
-    browser.find_element("id", "validate-go").click()
+    click(browser, "validate-go")
     cells = wait_for(
         browser,
         "[...document.querySelectorAll('.validation-table tr td')].map(e => e.textContent)",
