@@ -8,9 +8,8 @@ AGREE_RTOL * max(1, max |x_cvxpy|), AGREE_RTOL = 1e-4 (rad/s^2, relative to the 
 from __future__ import annotations
 
 import collections
-import os
-import signal
-import threading
+import subprocess
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -30,8 +29,6 @@ from skilang.runtime.control import (
     pose_error,
 )
 from skilang.runtime.control.context import ControlContext
-from skilang.runtime.control.problem import QPProblem
-from skilang.runtime.control.qp import OsqpBackend
 from skilang.runtime.robot import (
     HOME,
     IIWA14_XML,
@@ -681,20 +678,36 @@ def test_rotation_past_the_joint_range_respects_position_limits(
     assert ep.paths.count("relaxed") <= 0.02 * len(ep.paths)
 
 
+#: The solve of the Ctrl-C test, in a process of its own: pytest's output capture in the suite's
+#: process swallowed the signal now and then (1 run of 3 of the whole suite), as it does the
+#: learner's (tests/test_rundir.py runs those in subprocesses too).
+_CTRL_C_IN_A_SOLVE = """
+import os, signal, sys, threading
+import numpy as np
+from skilang.runtime.control.problem import QPProblem
+from skilang.runtime.control.qp import OsqpBackend
+
+endless = {"max_iter": 2_000_000_000, "check_termination": 0, "polishing": False}
+backend = OsqpBackend(endless)
+qp = QPProblem()
+qp.reset(np.eye(7))
+qp.P[:] = np.eye(7)
+qp.q[:] = 1.0
+threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT)).start()
+try:
+    backend.solve(qp, None)
+except KeyboardInterrupt:
+    sys.exit(42)
+sys.exit(1)
+"""
+
+
 def test_a_ctrl_c_inside_an_osqp_solve_reaches_python() -> None:
     """OSQP's solve takes SIGINT with a handler of its own and reports it as the status
     "interrupted": the backend hands it back, so Ctrl-C stops an episode mid-solve. (A solve
     that never terminates, so the signal is sure to land inside it.)"""
-    endless = {"max_iter": 2_000_000_000, "check_termination": 0, "polishing": False}
-    backend = OsqpBackend(endless)
-    qp = QPProblem()
-    qp.reset(np.eye(7))
-    qp.P[:] = np.eye(7)
-    qp.q[:] = 1.0
-    timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))
-    timer.start()
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            backend.solve(qp, None)
-    finally:
-        timer.cancel()
+    for _ in range(3):
+        run = subprocess.run(
+            [sys.executable, "-c", _CTRL_C_IN_A_SOLVE], capture_output=True, text=True, timeout=60
+        )
+        assert run.returncode == 42, run.stdout + run.stderr
