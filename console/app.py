@@ -13,7 +13,6 @@ from __future__ import annotations
 import asyncio
 import json
 import math
-import re
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +26,7 @@ from starlette.routing import Route
 from skilang.console import export, launch, runs, task_view, watch
 from skilang.console.paths import PathRefused, Root
 from skilang.console.security import Guard, GuardMiddleware
+from skilang.jsonio import JSONInputError, loads_bounded
 
 STATIC = Path(__file__).parent / "static"
 #: The page's own files (a fixed set: nothing else is served from the package).
@@ -45,9 +45,6 @@ SERVED_TYPES = {
 }
 POLL_S = 0.5
 MAX_BODY = 64 << 10
-#: The deepest nesting a body may have (the forms are flat: an object, at most a list in it);
-#: the bound comes before parsing, so a deep body costs neither the stack nor the time.
-MAX_DEPTH = 64
 
 #: The JSON types a form field takes: a text field a string or a number (the page sends
 #: strings, scripts may send numbers), a name (a path, a choice) a string; `null` is "not
@@ -117,33 +114,6 @@ def _run_folder(request: Request, name: str | None) -> Path:
     return folder
 
 
-_SPECIAL = re.compile(rb'["\\\[\]{}]')
-
-
-def _too_deep(raw: bytes, limit: int = MAX_DEPTH) -> bool:
-    """Whether the JSON text `raw` nests brackets deeper than `limit` (strings skipped; one
-    pass over the special bytes, so linear whatever the body)."""
-    depth, in_string, escaped_at = 0, False, -1
-    for m in _SPECIAL.finditer(raw):
-        at, byte = m.start(), raw[m.start()]
-        if in_string:
-            if at == escaped_at:
-                continue  # the character after a backslash
-            if byte == 0x5C:
-                escaped_at = at + 1
-            elif byte == 0x22:
-                in_string = False
-        elif byte == 0x22:
-            in_string = True
-        elif byte in (0x5B, 0x7B):
-            depth += 1
-            if depth > limit:
-                return True
-        elif byte in (0x5D, 0x7D):
-            depth -= 1
-    return False
-
-
 def _type_name(value: Any) -> str:
     if value is None:
         return "null"
@@ -185,12 +155,10 @@ async def _body(request: Request, form: str) -> dict[str, Any]:
         raw += chunk
         if len(raw) > MAX_BODY:
             raise ApiError(413, f"the request body is larger than {MAX_BODY >> 10} KiB")
-    if _too_deep(bytes(raw)):
-        raise ApiError(400, f"the request body nests deeper than {MAX_DEPTH} levels")
     try:
-        data = json.loads(bytes(raw) or b"{}")
-    except (ValueError, RecursionError):
-        raise ApiError(400, "the request body is not JSON") from None
+        data = loads_bounded(bytes(raw) or b"{}", max_bytes=MAX_BODY, what="the request body")
+    except JSONInputError as exc:  # too deep, not UTF-8, not JSON: the reader's own words
+        raise ApiError(400, str(exc)) from None
     if not isinstance(data, dict):
         raise ApiError(400, "the request body must be a JSON object")
     _check_fields(data, form)

@@ -22,10 +22,13 @@ import threading
 import time
 from pathlib import Path
 
+from skilang.jsonio import read_json_bounded
 from skilang.runtime.learning.records import LOCK, atomic_write
 
 #: Written by the console into a run directory it starts a child in: the child's pid, command
 #: and start time (UTC, ISO 8601); console.log holds the child's output.
+#: console.json is a few lines the console writes itself; anything larger is not one.
+_RECORD_MAX_BYTES = 1 << 20
 LAUNCH = "console.json"
 LOG = "console.log"
 
@@ -107,8 +110,8 @@ def _probe(path: Path) -> int | None:
 
 def launch_record(folder: Path) -> dict[str, object] | None:
     try:
-        data = json.loads((folder / LAUNCH).read_text())
-    except (OSError, ValueError):
+        data = read_json_bounded(folder / LAUNCH, max_bytes=_RECORD_MAX_BYTES)
+    except (OSError, ValueError):  # JSONInputError is a ValueError
         return None
     return data if isinstance(data, dict) else None
 

@@ -12,7 +12,6 @@ says so; where the task is gone or no longer fits the records, the scenario is s
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import os
 import threading
@@ -25,6 +24,7 @@ from skilang.console import processes
 from skilang.console.paths import Root
 from skilang.diagnostics import render_text
 from skilang.frontend import task_hash
+from skilang.jsonio import read_json_bounded
 from skilang.runtime.learning.evaluation import Evaluation
 from skilang.runtime.learning.records import (
     EVALUATIONS,
@@ -251,9 +251,8 @@ def _summary_objectives(folder: Path) -> list[tuple[str, str]] | None:
     """The objectives (name, direction) summary.json says the run had, None without one."""
     path = folder / SUMMARY
     with contextlib.suppress(OSError, ValueError, TypeError, KeyError, AttributeError):
-        if path.stat().st_size <= _SUMMARY_MAX_BYTES:
-            data = json.loads(path.read_bytes())
-            return [(str(o["name"]), str(o["direction"])) for o in data["objectives"]]
+        data = read_json_bounded(path, max_bytes=_SUMMARY_MAX_BYTES)
+        return [(str(o["name"]), str(o["direction"])) for o in data["objectives"]]
     return None
 
 

@@ -8,13 +8,13 @@ console.json and console.log), so the page finds it again after a reload or a re
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
 from skilang.console import processes
 from skilang.console.paths import Root
 from skilang.console.runs import RunRecords, read_records
+from skilang.jsonio import read_json_bounded
 from skilang.runtime import cli_values
 from skilang.runtime.learning.validation import run_task
 from skilang.runtime.learning.validation_file import ValidateError
@@ -23,6 +23,8 @@ from skilang.runtime.world import start_names
 WATCH = "watch"
 VIDEO = "video.webm"
 SERIES = "series.json"
+#: the watch run's result.json (one episode's figures); anything larger is not one.
+_RESULT_MAX_BYTES = 1 << 20
 RESULT = "result.json"
 
 
@@ -102,8 +104,8 @@ def state(root: Root, folder: Path) -> dict[str, Any]:
     if video.is_file() and series.is_file():
         out.update(state="done", video=root.name_of(video), series=root.name_of(series))
         try:
-            out["result"] = json.loads((folder / RESULT).read_text())
-        except (OSError, ValueError):
+            out["result"] = read_json_bounded(folder / RESULT, max_bytes=_RESULT_MAX_BYTES)
+        except (OSError, ValueError):  # JSONInputError is a ValueError
             out["result"] = None
         return out
     out.update(state="failed", log=processes.log_tail(folder))

@@ -583,7 +583,7 @@ def test_a_deeply_nested_body_is_a_clear_400(client: TestClient, body: bytes) ->
     assert len(body) <= 64 << 10
     r = client.post("/api/runs", content=body, headers={"Content-Type": "application/json"})
     assert r.status_code == 400, r.text
-    assert r.json()["error"] == "the request body nests deeper than 64 levels"
+    assert r.json()["error"] == "the request body: nested deeper than 64 levels"
     # 64 levels are still read (and the field's type refused)
     ok = b'{"task": ' + b"[" * 63 + b"]" * 63 + b"}"
     r = client.post("/api/runs", content=ok, headers={"Content-Type": "application/json"})
@@ -776,3 +776,23 @@ def test_a_learner_the_console_stopped_is_reaped(served: Path) -> None:
             os.kill(pid, signal.SIGKILL)
         server.terminate()
         server.wait(30)
+
+
+def test_the_console_reads_its_records_bounded(tmp_path: Path) -> None:
+    """The files the console reads from a served folder (a child's console.json, a watch's
+    result.json, a run's summary.json) may be anyone's: nested 6 KB deep they are taken as
+    absent or damaged (the shared bounded reader), never a RecursionError and a 500."""
+    from skilang.console import processes, runs, watch
+    from skilang.console.paths import Root
+
+    nested = b"[" * 6000 + b"]" * 6000
+    folder = tmp_path / "w"
+    folder.mkdir()
+    (folder / processes.LAUNCH).write_bytes(nested)
+    assert processes.launch_record(folder) is None
+    (folder / watch.VIDEO).write_bytes(b"")
+    (folder / watch.SERIES).write_bytes(b"{}")
+    (folder / watch.RESULT).write_bytes(nested)
+    assert watch.state(Root(tmp_path), folder)["result"] is None
+    (folder / runs.SUMMARY).write_bytes(nested)
+    assert runs._summary_objectives(folder) is None
