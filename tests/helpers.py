@@ -149,3 +149,20 @@ def assert_same_evaluation(a: Any, b: Any) -> None:
         (w.index, w.status, w.sim_s) for w in b.worlds
     ]
     assert a.objectives == pytest.approx(b.objectives, rel=1e-12)
+
+
+def cli_in_process(argv: list[str]) -> tuple[int, str]:
+    """`skilang ARGV` in this process: (exit status, stderr), stdout dropped. Exceptions
+    propagate (a traceback is what the fuzz tests look for)."""
+    import contextlib
+    import io
+
+    from skilang.cli import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            code = main(argv)
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else 2
+    return code, err.getvalue()

@@ -13,11 +13,11 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from helpers import ROOT, skilang
+from helpers import ROOT, cli_in_process, skilang
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from skilang.cli import _parser, main
+from skilang.cli import _parser
 
 PEG = str(ROOT / "tasks" / "peg_in_hole.sk")
 
@@ -153,18 +153,6 @@ def damaged(draw: st.DrawFn, original: bytes) -> bytes:
     return bytes(data)
 
 
-def _run_cli(argv: list[str]) -> tuple[int, str]:
-    """`skilang ARGV` in this process: (exit status, stderr). Exceptions propagate (a traceback
-    is exactly what the test looks for)."""
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        try:
-            code = main(argv)
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else 2
-    return code, err.getvalue()
-
-
 @pytest.mark.slow
 @settings(
     max_examples=60,
@@ -190,7 +178,7 @@ def test_a_damaged_run_directory_is_read_or_refused_cleanly(
         ["learn", "--resume", str(copy), "--evaluations", "3", "--quiet"],
     ]  # fmt: skip
     for argv in commands:
-        code, err = _run_cli(argv)
+        code, err = cli_in_process(argv)
         assert code in (0, 1), (argv, code, err)
         assert "Traceback" not in err, (argv, err)
         if code == 1:

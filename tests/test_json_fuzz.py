@@ -7,9 +7,7 @@ nothing written into the directory."""
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
-import io
 import json
 import subprocess
 import sys
@@ -17,12 +15,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import ROOT, peg_without_requirement
+from helpers import ROOT, cli_in_process, peg_without_requirement
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_lsp import RawClient
 
-from skilang.cli import main
 from skilang.compiler import compile_file
 from skilang.frontend import task_hash
 from skilang.jsonio import MAX_DEPTH, JSONInputError, depth_exceeds, loads_bounded
@@ -263,16 +260,6 @@ def _argv(template: list[str], run: Path) -> list[str]:
     return [a.replace("DIR", str(run)).replace("TASK", task) for a in template]
 
 
-def _in_process(argv: list[str]) -> tuple[int, str]:
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        try:
-            code = main(argv)
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else 2
-    return code, err.getvalue()
-
-
 @pytest.mark.parametrize("name", list(READERS))
 @settings(
     max_examples=25,
@@ -293,7 +280,7 @@ def test_every_reader_refuses_a_hostile_file_cleanly_and_writes_nothing(
         before = _snapshot(run_dir)
         for template in READERS[name]:
             argv = _argv(template, run_dir)
-            code, err = _in_process(argv)
+            code, err = cli_in_process(argv)
             assert code == 1, (argv, code, err)
             assert "Traceback" not in err, (argv, err)
             lines = [line for line in err.splitlines() if not line.startswith("warning: ")]
@@ -333,7 +320,7 @@ def test_an_oversized_run_json_is_refused_without_reading_it_whole(run_dir: Path
     with (run_dir / "run.json").open("wb") as f:
         f.truncate(8 << 30)  # 8 GiB, sparse: read whole, it would exhaust the memory
     try:
-        code, err = _in_process(["learn", "--resume", str(run_dir), "--quiet"])
+        code, err = cli_in_process(["learn", "--resume", str(run_dir), "--quiet"])
         assert code == 1 and f"{run_dir / 'run.json'}: larger than 1 MiB" in err, err
         assert not (run_dir / "run.lock").exists()
     finally:

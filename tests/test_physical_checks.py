@@ -255,7 +255,8 @@ def test_objects_placed_relative_to_others_are_checked_where_they_end_up(tmp_pat
     assert located(found) == [("E620", 13, 51)]  # at the offset that puts it there
 
 
-def test_a_subtype_gets_the_checks_of_its_builder_s_type(tmp_path: Path) -> None:
+def _fixture_subtype_task(tmp_path: Path) -> Path:
+    """The task with its hole box as a `Fixture: HoleBox` standing 50 mm above the floor."""
     text = TASK.replace("world {", "type Fixture: HoleBox\nworld {").replace(
         "box: HoleBox", "box: Fixture"
     )
@@ -263,6 +264,11 @@ def test_a_subtype_gets_the_checks_of_its_builder_s_type(tmp_path: Path) -> None
         text = text.replace(key, value)
     path = tmp_path / "t.sk"
     path.write_text(text.replace("WORLD", "").replace("REST", ""))
+    return path
+
+
+def test_a_subtype_gets_the_checks_of_its_builder_s_type(tmp_path: Path) -> None:
+    path = _fixture_subtype_task(tmp_path)
     assert [d.code for d in check_file(str(path)).diagnostics] == ["E620"]
 
 
@@ -370,13 +376,7 @@ def test_a_builder_without_a_shape_is_a_point_and_a_shape_is_looked_up_along_the
 ) -> None:
     """A subtype with a builder of its own but no declared shape is its pose: it can stand 50
     mm into the floor that a hole box of its size reaches, only its pose is checked."""
-    text = TASK.replace("world {", "type Fixture: HoleBox\nworld {").replace(
-        "box: HoleBox", "box: Fixture"
-    )
-    for key, value in (("BOX", "(0.55, 0, 0.05) m"), ("PEG", "5 mm"), (" HOLE", "")):
-        text = text.replace(key, value)
-    path = tmp_path / "t.sk"
-    path.write_text(text.replace("WORLD", "").replace("REST", ""))
+    path = _fixture_subtype_task(tmp_path)
     builder = _builder("HoleBox")
     with OBJECT_PLUGINS.registered_as("Fixture", builder):
         assert check_file(str(path)).diagnostics == []
