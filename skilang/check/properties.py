@@ -122,7 +122,7 @@ def _bounds(scope: Scope, prop: ast.PropertyDecl, file: str) -> Bounds | None:
     return bounds
 
 
-def check_bounds(
+def check_ranges(
     scope: Scope,
     spec: PropertySpec,
     values: list[float],
@@ -130,23 +130,36 @@ def check_bounds(
     file: str,
     what: str,
 ) -> bool:
-    """Reports (E310) the first value outside the property's bounds; True when all are in."""
-    if spec.bounds is None or spec.dimension is None:
+    """Reports the first value outside the property's declared bounds (E310), else the first
+    outside the plausible bounds of its dimension (E614: a mass in (0, 1000] kg,
+    `skilang.check.geometry.PLAUSIBLE`, whatever the type declares); True when all are in."""
+    if spec.dimension is None:
         return True
-    outside = _first_outside(spec, spec.bounds, values)
-    if outside is None:
-        return True
-    i, v, where = outside
     unit = si_unit(NAMED_DIMS[spec.dimension])
-    got = f"{v:.12g}" + ("" if unit == "1" else f" {unit}")
-    scope.bag.error(
-        "E310",
-        f"{what}{where} must be {spec.bounds.text(unit)}, got {got}",
-        file,
-        spans[i],
-        f"its type declares `{spec.name}: ... {spec.bounds.text(unit)}`",
-    )
-    return False
+    declared = spec.bounds
+    if declared is not None and (out := _first_outside(spec, declared, values)) is not None:
+        i, v, where = out
+        got = f"{v:.12g}" + ("" if unit == "1" else f" {unit}")
+        scope.bag.error(
+            "E310",
+            f"{what}{where} must be {declared.text(unit)}, got {got}",
+            file,
+            spans[i],
+            f"its type declares `{spec.name}: ... {declared.text(unit)}`",
+        )
+        return False
+    plausible = PLAUSIBLE.get(spec.dimension)
+    if plausible is not None and (out := _first_outside(spec, plausible, values)) is not None:
+        i, v, where = out
+        scope.bag.error(
+            "E614",
+            f"{what}{where} is {v:.6g} {unit}: a {spec.dimension} must be {plausible.text(unit)}",
+            file,
+            spans[i],
+            f"the plausible values of a {spec.dimension} (docs/language.md, physical checks)",
+        )
+        return False
+    return True
 
 
 def _first_outside(
@@ -158,35 +171,6 @@ def _first_outside(
         if not bounds.contains(v):
             return i, v, f" (component {i + 1})" if spec.size is not None else ""
     return None
-
-
-def check_plausible(
-    scope: Scope,
-    spec: PropertySpec,
-    values: list[float],
-    spans: list[ast.Span],
-    file: str,
-    what: str,
-) -> bool:
-    """Reports (E614) the first value outside the plausible bounds of its dimension (a mass in
-    (0, 1000] kg, `skilang.check.geometry.PLAUSIBLE`), whatever the type declares; True when
-    all are in."""
-    bounds = PLAUSIBLE.get(spec.dimension) if spec.dimension is not None else None
-    if bounds is None or spec.dimension is None:
-        return True
-    outside = _first_outside(spec, bounds, values)
-    if outside is None:
-        return True
-    i, v, where = outside
-    unit = si_unit(NAMED_DIMS[spec.dimension])
-    scope.bag.error(
-        "E614",
-        f"{what}{where} is {v:.6g} {unit}: a {spec.dimension} must be {bounds.text(unit)}",
-        file,
-        spans[i],
-        f"the plausible values of a {spec.dimension} (docs/language.md, physical checks)",
-    )
-    return False
 
 
 def describe_kind(spec: PropertySpec) -> str:
@@ -218,11 +202,7 @@ def property_value(
                 mismatch()
                 return None
             v = to_si(ctx, value, dim, what)
-            if (
-                v is None
-                or not check_bounds(scope, spec, [v], [value.span], file, what)
-                or not check_plausible(scope, spec, [v], [value.span], file, what)
-            ):
+            if v is None or not check_ranges(scope, spec, [v], [value.span], file, what):
                 return None
             # a checked number: built without validating it again (`ast.trusted`)
             return ast.trusted(
@@ -252,11 +232,7 @@ def property_value(
             return None
         vs = vector_to_si(ctx, value, dim, what)
         spans = [i.span for i in value.items]
-        if (
-            vs is None
-            or not check_bounds(scope, spec, vs, spans, file, what)
-            or not check_plausible(scope, spec, vs, spans, file, what)
-        ):
+        if vs is None or not check_ranges(scope, spec, vs, spans, file, what):
             return None
         return VectorValue(values=vs, unit=si_unit(dim))
     if spec.kind == "pose":
