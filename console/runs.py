@@ -12,9 +12,9 @@ says so; where the task is gone or no longer fits the records, the scenario is s
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import os
-import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -183,30 +183,22 @@ def read_scenario(folder: Path) -> Scenario:
         raise RunUnreadable(f"{SCENARIO}: not a scenario this skilang wrote ({exc})") from None
 
 
-#: Compiled tasks by (file, size, mtime): (scenario or None, the first error, content hash).
-#: Many committed records share one task; a cache of what the file says, never state.
-_compiled: dict[tuple[str, int, int], tuple[Scenario | None, str, str]] = {}
-_compiled_lock = threading.Lock()
-_COMPILED_SIZE = 16
-
-
 def _compile(path: Path) -> tuple[Scenario | None, str, str]:
+    """(scenario or None, the first error, content hash) of the task file as it is now."""
     st = path.stat()
-    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
-    with _compiled_lock:
-        if key in _compiled:
-            return _compiled[key]
-    result = compile_file(str(path))
+    return _compile_version(str(path.resolve()), st.st_size, st.st_mtime_ns)
+
+
+#: Keyed by (file, size, mtime): many committed records share one task; a cache of what the
+#: file says, never state.
+@functools.lru_cache(maxsize=16)
+def _compile_version(path: str, size: int, mtime_ns: int) -> tuple[Scenario | None, str, str]:
+    result = compile_file(path)
     error = ""
     if not result.ok or result.scenario is None:
         first = next((d for d in result.diagnostics if d.severity == "error"), None)
         error = render_text(first, result.sources).splitlines()[0] if first else "no scenario"
-    made = (result.scenario if not error else None, error, task_hash(result.check))
-    with _compiled_lock:
-        if len(_compiled) >= _COMPILED_SIZE:
-            _compiled.pop(next(iter(_compiled)))
-        _compiled[key] = made
-    return made
+    return (result.scenario if not error else None, error, task_hash(result.check))
 
 
 def recompute_scenario(folder: Path, settings: RunSettings) -> tuple[Scenario, str]:

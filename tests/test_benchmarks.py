@@ -7,6 +7,7 @@ not gate; each must only run to its end and print its ratio line."""
 from __future__ import annotations
 
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -20,7 +21,10 @@ pytestmark = pytest.mark.slow
 PY = sys.executable
 
 
-def _bench(args: list[str], *, timeout: float = 600) -> str:
+def _bench(command: str, *paths: Path, timeout: float = 600) -> str:
+    """`python COMMAND PATHS...` from the project root (COMMAND split as a shell would);
+    its stdout, after checking it ended well."""
+    args = [*shlex.split(command), *map(str, paths)]
     env = {**os.environ, "PYTHONPATH": str(ROOT / "benchmarks")}
     proc = subprocess.run(
         [PY, *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout
@@ -34,25 +38,9 @@ def _bench(args: list[str], *, timeout: float = 600) -> str:
 def quick_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A real two-evaluation learning run, for the benchmarks that read one."""
     out = tmp_path_factory.mktemp("bench") / "run"
+    learn = "learn tasks/peg_in_hole.sk --evaluations 2 --worlds 1 --episode 2 --workers 1"
     proc = subprocess.run(
-        [
-            PY,
-            "-m",
-            "skilang",
-            "learn",
-            "tasks/peg_in_hole.sk",
-            "--evaluations",
-            "2",
-            "--worlds",
-            "1",
-            "--episode",
-            "2",
-            "--workers",
-            "1",
-            "--quiet",
-            "--out",
-            str(out),
-        ],
+        [PY, "-m", "skilang", *shlex.split(learn), "--quiet", "--out", str(out)],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -63,120 +51,67 @@ def quick_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_blocksworld_gen() -> None:
-    out = _bench(["benchmarks/blocksworld_gen.py", "4", "--seed", "1"])
+    out = _bench("benchmarks/blocksworld_gen.py 4 --seed 1")
     assert "goal" in out and "b4" in out
 
 
 def test_check_bench() -> None:
-    out = _bench(
-        [
-            "benchmarks/check_bench.py",
-            "--sizes",
-            "200",
-            "--chain",
-            "50",
-            "--runs",
-            "1",
-            "--compile",
-            "200",
-        ]
-    )
+    out = _bench("benchmarks/check_bench.py --sizes 200 --chain 50 --runs 1 --compile 200")
     assert "200" in out
 
 
 def test_compile_bench() -> None:
-    out = _bench(["benchmarks/compile_bench.py", "--runs", "1"])
+    out = _bench("benchmarks/compile_bench.py --runs 1")
     assert "peg_in_hole" in out or "compile" in out
 
 
 def test_planner_bench(tmp_path: Path) -> None:
+    rows = tmp_path / "rows.json"
     out = _bench(
-        [
-            "benchmarks/planner_bench.py",
-            "--sizes",
-            "4",
-            "--seeds",
-            "0",
-            "--small-seeds",
-            "",
-            "--lama-limit",
-            "2",
-            "--opt-limit",
-            "5",
-            "--json",
-            str(tmp_path / "rows.json"),
-        ]
+        "benchmarks/planner_bench.py --sizes 4 --seeds 0 --small-seeds '' --lama-limit 2 "
+        "--opt-limit 5 --json",
+        rows,
     )
-    assert (tmp_path / "rows.json").is_file(), out
+    assert rows.is_file(), out
 
 
 def test_lsp_bench(tmp_path: Path) -> None:
-    out = _bench(
-        [
-            "benchmarks/lsp_bench.py",
-            "--keys",
-            "3",
-            "--warmup",
-            "1",
-            "--json",
-            str(tmp_path / "lsp.json"),
-        ]
-    )
-    assert (tmp_path / "lsp.json").is_file(), out
+    figures = tmp_path / "lsp.json"
+    out = _bench("benchmarks/lsp_bench.py --keys 3 --warmup 1 --json", figures)
+    assert figures.is_file(), out
 
 
 def test_episode_bench() -> None:
-    out = _bench(["benchmarks/episode_bench.py", "--seconds", "1", "--repeat", "1"])
+    out = _bench("benchmarks/episode_bench.py --seconds 1 --repeat 1")
     assert "ratio ours / mj_step" in out
 
 
 def test_full_run_bench(tmp_path: Path) -> None:
     out = _bench(
-        [
-            "benchmarks/full_run_bench.py",
-            "--evaluations",
-            "2",
-            "--worlds",
-            "1",
-            "--episode",
-            "1",
-            "--replay",
-            "1",
-            "--workers",
-            "1",
-            "--out",
-            str(tmp_path / "run"),
-        ]
+        "benchmarks/full_run_bench.py --evaluations 2 --worlds 1 --episode 1 --replay 1 "
+        "--workers 1 --out",
+        tmp_path / "run",
     )
     assert "ratio wall / bound" in out
 
 
 def test_learning_bench(tmp_path: Path) -> None:
-    out = _bench(
-        [
-            "benchmarks/learning_bench.py",
-            "--evaluations",
-            "3",
-            "--worlds",
-            "1",
-            "--out",
-            str(tmp_path / "run"),
-        ]
-    )
+    out = _bench("benchmarks/learning_bench.py --evaluations 3 --worlds 1 --out", tmp_path / "run")
     assert "optimizer" in out.lower()
 
 
 def test_optimizer_bench(tmp_path: Path) -> None:
-    args = ["benchmarks/optimizer_bench.py", "--tasks", "peg_in_hole", "--optimizers", "random"]
-    args += ["--seeds", "0", "--evaluations", "3", "--worlds", "1", "--workers", "1"]
-    args += ["--initial", "2", "--out", str(tmp_path)]
-    _bench(args)
-    out = _bench([*args, "--report"])
+    command = (
+        "benchmarks/optimizer_bench.py --tasks peg_in_hole --optimizers random --seeds 0 "
+        "--evaluations 3 --worlds 1 --workers 1 --initial 2"
+    )
+    _bench(f"{command} --out", tmp_path)
+    out = _bench(f"{command} --report --out", tmp_path)
     assert "peg_in_hole" in out
 
 
 def test_controller_bench() -> None:
-    out = _bench(["-m", "skilang.runtime.control.bench", "--scale", "0.1"])
+    out = _bench("-m skilang.runtime.control.bench --scale 0.1")
     assert "us" in out or "µs" in out
 
 
@@ -185,7 +120,5 @@ def test_controller_bench() -> None:
     reason="needs Debian's chromium and chromium-driver (apt-get install chromium chromium-driver)",
 )
 def test_console_bench(quick_run: Path) -> None:
-    out = _bench(
-        ["benchmarks/console_bench.py", "--run", str(quick_run), "--repeat", "1", "--scale", "50"]
-    )
+    out = _bench("benchmarks/console_bench.py --repeat 1 --scale 50 --run", quick_run)
     assert "ratio" in out.lower()
