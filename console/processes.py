@@ -22,8 +22,9 @@ import threading
 import time
 from pathlib import Path
 
+from skilang.fileio import atomic_write
 from skilang.jsonio import read_json_bounded
-from skilang.runtime.learning.records import LOCK, atomic_write
+from skilang.runtime.learning.records import LOCK
 
 #: Written by the console into a run directory it starts a child in: the child's pid, command
 #: and start time (UTC, ISO 8601); console.log holds the child's output.

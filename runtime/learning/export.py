@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 from pydantic import ValidationError
 
 from skilang.diagnostics import printable
+from skilang.fileio import atomic_write
 from skilang.frontend import task_hash
 from skilang.runtime.learning.parameter_sets import policy_sets
 from skilang.runtime.learning.policy_file import (
@@ -27,7 +28,7 @@ from skilang.runtime.learning.policy_file import (
     shown_value,
     write_policy,
 )
-from skilang.runtime.learning.records import RunDirectory, atomic_write, settings_error
+from skilang.runtime.learning.records import RunDirectory, settings_error
 from skilang.runtime.learning.summary_file import read_summary
 from skilang.runtime.learning.validation import check_same_task, run_task
 from skilang.runtime.learning.validation_file import front_validations

@@ -42,8 +42,9 @@ from pydantic import (
 )
 
 from skilang.diagnostics import printable
+from skilang.fileio import atomic_write
 from skilang.frontend import task_hash
-from skilang.runtime.learning.records import atomic_write, read_json_file, settings_error
+from skilang.runtime.learning.records import read_json_file, settings_error
 from skilang.units import DIMENSIONLESS, UnitError, dim_name, parse_unit, si_dim
 
 if TYPE_CHECKING:
@@ -168,7 +169,7 @@ def policy_xml(document: dict[str, Any] | PolicyDocument, compiled: CompileResul
 
 
 def write_policy(path: Path | str, document: dict[str, Any]) -> Path:
-    """The policy file at `path`, replaced all at once (records.atomic_write; OSError on
+    """The policy file at `path`, replaced all at once (skilang.fileio.atomic_write; OSError on
     failure, the old file kept)."""
     document_model(document, printable(str(path)))
     target = Path(path)

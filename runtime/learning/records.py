@@ -191,15 +191,6 @@ def _shown(value: Any) -> str:
     return shortened(json.dumps(value, default=repr), 60)
 
 
-def atomic_write(path: Path, data: bytes, *, durable: bool = False) -> None:
-    """`path` replaced by `data` all at once (skilang.fileio.atomic_write: a unique tmp file
-    beside it, then os.replace): a reader sees the old content or the new, never a part;
-    `durable` also fsyncs the file and its directory. On a failure (a full disk, a FIFO at
-    `path`) the tmp file is removed, `path` is left as it was, and an OSError naming `path`
-    propagates."""
-    fileio.atomic_write(path, data, durable=durable)
-
-
 class RunLock:
     """The exclusive right to write a run directory: an fcntl lock on `run.lock`, held until
     `release` (or the process's death: the kernel drops it, so a killed run never leaves a
@@ -355,7 +346,7 @@ class RunDirectory:
         stored = settings.model_copy(
             update={"task_file": stored_task_file(task, self.path), "task_file_absolute": str(task)}
         )
-        atomic_write(self.path / SETTINGS, (stored.to_json() + "\n").encode(), durable=True)
+        fileio.atomic_write(self.path / SETTINGS, (stored.to_json() + "\n").encode(), durable=True)
 
     # ---- evaluations.csv: writing ------------------------------------------------------------
     def _encode(self, rows: list[list[Any]]) -> bytes:

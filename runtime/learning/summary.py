@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from skilang.fileio import atomic_write
 from skilang.model import Objective
 from skilang.runtime.learning.evaluation import Evaluation
 from skilang.runtime.learning.pareto import hypervolume, pareto_indices, reference_point
-from skilang.runtime.learning.records import atomic_write
 
 
 def losses_of(ev: Evaluation, objectives: list[Objective]) -> list[float]:

@@ -12,8 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from skilang.diagnostics import printable
+from skilang.fileio import atomic_write
 from skilang.jsonio import JSONInputError, read_json_bounded
-from skilang.runtime.learning.records import atomic_write
 from skilang.runtime.world import StartSet
 
 #: The 97.5 % quantile of the standard normal: the z of a two-sided 95 % interval.
