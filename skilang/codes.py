@@ -81,10 +81,11 @@ CODES: dict[str, str] = {
     "E705": "unknown or bad learn setting",
     "E706": "fixed or freed parameter conflicts with its declaration",
     "E707": "objective without reward terms",
-    "E720": "unknown quantity in a `require` line (only `success` can be required)",
+    "E720": "unknown quantity in a `require` line (a rate or a per-episode measure)",
     "E721": "required rate outside (0, 100] % or (0, 1], or written with a unit",
     "E722": "a quantity required twice",
-    "E723": "a requirement compared with an operator other than `>=`",
+    "E723": "a rate required with an operator other than `>=`, a limit other than `<=`",
+    "E724": "a limit that is not positive or is written with `%`",
     # planning
     "E801": "goal predicate unreachable: no skill adds it and the world facts do not hold it",
     "E802": "goal unsolvable: the planner proved no plan exists from the world facts",
@@ -96,4 +97,5 @@ CODES: dict[str, str] = {
     "W104": "learn setting or objective with no effect",
     "W105": "the time limit cut the search after a plan was found (the plan may vary)",
     "W106": "a randomisation can draw a world the checks of the start refuse (E620-E625)",
+    "W107": "limits without a success requirement: the learner is not kept to them",
 }
