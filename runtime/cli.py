@@ -29,8 +29,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         action="append",
         default=[],
         metavar="SKILL.PARAM=VALUE",
-        help="set a learnable parameter, e.g. peg_insertion.radius=12mm (repeatable; "
-        "a value without a unit is in SI units)",
+        help="set a parameter of a planned skill, learnable (`learn`) or fixed (`param`), "
+        "e.g. peg_insertion.radius=12mm, go_to_linear.speed=0.05m/s (repeatable; a value "
+        "without a unit is in SI units)",
     )
     r.add_argument(
         "--policy",

@@ -8,6 +8,12 @@ of the world on the robot side (N, world: the robot, its tool and what it holds)
 of the simulated objects (m, world). A simulation that becomes unstable (NaN state, MuJoCo
 warnings) ends the episode as a recorded failure. A failed episode names the plan step that
 failed, a timed-out one the step that was still running.
+
+Safety (runtime/limits.py): the arm's protective stop (`Arm { contact_guard 150 N }`, 150 N by
+default) ends the episode as `guard` the control step the contact force on the robot side
+exceeds it, the running skill stopped and the arm held compliantly where it is; the task's
+limits (`require touchdown <= 30 N`) turn an episode over one into a `limit` failure, naming
+the measure, its value and the plan step it happened in.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import cached_property
 
 import mujoco
 import numpy as np
@@ -25,11 +32,13 @@ from skilang.bt.pytrees_builder import build_pytrees
 from skilang.bt.spec import TreeSpec
 from skilang.model import TaskModel
 from skilang.runtime.backend import Controller, SimulationBackend
+from skilang.runtime.limits import contact_guard, judge_limits, protective_stop
+from skilang.runtime.plan_steps import StepTimeline, failed_leaf, running_step, step_name
 from skilang.runtime.robot import RobotModel
 from skilang.runtime.scene import Scene, build_scene, place_start
 from skilang.runtime.threads import single_threaded_blas
 from skilang.runtime.tool_inertia import tool_inertia
-from skilang.runtime.trace import Trace, TraceRecorder
+from skilang.runtime.trace import ContactPeaks, Trace, TraceRecorder, contact_peaks
 from skilang.runtime.world import WorldInstance
 
 Status = py_trees.common.Status
@@ -62,7 +71,9 @@ class Rates:
 @dataclass
 class EpisodeResult:
     success: bool
-    status: str  # "success", "failure", "timeout" or "unstable"
+    #: "success", "failure", "timeout", "unstable", "guard" (the protective stop) or "limit"
+    #: (finished, but over one of the task's limits)
+    status: str
     duration_s: float  # simulated time until the tree finished (or the horizon)
     horizon_s: float
     wall_s: float
@@ -72,6 +83,13 @@ class EpisodeResult:
     message: str
     trace: Trace
     world: WorldInstance
+    #: (s, step) when each plan step began to run
+    steps: tuple[tuple[float, str], ...] = ()
+
+    @cached_property
+    def peaks(self) -> ContactPeaks:
+        """The contact-force peaks of `trace` (runtime/trace.py `contact_peaks`)."""
+        return contact_peaks(self.trace)
 
 
 ControllerFactory = Callable[[RobotModel, Scene], Controller]
@@ -121,6 +139,9 @@ def run_episode(
     )
     if on_tick is not None:  # a post-tick handler: the loop stays as it is without one
         bt.add_post_tick_handler(lambda tree: on_tick(backend.time, tree))
+    guard = contact_guard(task, world, scene.arm)
+    guard_sq = guard * guard
+    timeline = StepTimeline()
     n_control = round(horizon_s / rates.control_dt)
     recorder = TraceRecorder(data, n_control, scene.free_bodies, scene.robot_geoms)
     k_phys, k_tick = rates.physics_per_control, rates.controls_per_tick
@@ -136,13 +157,14 @@ def run_episode(
         now = backend.time = n * control_dt
         if n % k_tick == 0:
             bt.tick()
+            timeline.note(now, bt)
             root = bt.root.status
             if root in (Status.SUCCESS, Status.FAILURE):
                 status = "success" if root == Status.SUCCESS else "failure"
                 message = "done"
                 if root == Status.FAILURE:
-                    leaf = _failed_leaf(bt)
-                    failed = None if leaf is None else _step_name(leaf)
+                    leaf = failed_leaf(bt)
+                    failed = None if leaf is None else step_name(leaf)
                     message = f"{failed}: {leaf.feedback_message}" if leaf else "the tree failed"
                 duration = now
                 break
@@ -154,7 +176,7 @@ def run_episode(
         step2(model, data)
         for _ in range(k_phys - 1):
             step(model, data)
-        record(
+        force_sq = record(
             n,
             now,
             backend.state.position,
@@ -165,6 +187,12 @@ def run_episode(
         )
         if on_step is not None:
             on_step(model, data, n)
+        if force_sq > guard_sq:  # the arm's protective stop: the episode ends here
+            failed = timeline.current
+            message = protective_stop(bt, backend, math.sqrt(force_sq), guard, failed)
+            status, duration = "guard", now
+            n += 1
+            break
         # MuJoCo's bad-state warnings are checked at tick rate; a NaN every step (it is cheap).
         warned = n % k_tick == 0 and any(warning[w].number for w in _WARNINGS)
         if warned or not math.isfinite(qacc[0]):
@@ -177,10 +205,17 @@ def run_episode(
             break
     else:
         n = n_control
-        running = _running_step(bt)
+        running = running_step(bt)
         if running is not None:  # the step the time ran out in
-            failed = _step_name(running)
+            failed = step_name(running)
             message += f"; {failed} was running ({running.feedback_message})"
+    trace = recorder.trace.trim(n)
+    over = judge_limits(task, trace, duration, timeline)
+    if over is not None:
+        if status == "success":
+            status, message, failed = "limit", over.message, over.step
+        else:
+            message += f"; {over.message}"
     return EpisodeResult(
         success=status == "success",
         status=status,
@@ -189,8 +224,9 @@ def run_episode(
         wall_s=time.perf_counter() - wall0,
         failed_step=failed,
         message=message,
-        trace=recorder.trace.trim(n),
+        trace=trace,
         world=world,
+        steps=tuple(timeline.steps),
     )
 
 
@@ -210,28 +246,3 @@ def controller_model(scene: Scene) -> RobotModel:
     if key not in _ROBOTS:
         _ROBOTS[key] = RobotModel(scene.robot.mjcf, scene.tool_offset, inertia)
     return _ROBOTS[key]
-
-
-def _step_name(leaf: py_trees.behaviour.Behaviour) -> str:
-    """A failed node's name with the plan step it belongs to, where it has one
-    (`step 2 pick(arm, peg1, slot1, above_slot1)`)."""
-    step = getattr(leaf, "step", None)
-    if step is None:
-        return str(leaf.name)
-    return f"step {step.index} {step.text()}"
-
-
-def _running_step(bt: py_trees.trees.BehaviourTree) -> py_trees.behaviour.Behaviour | None:
-    """The plan step's behaviour still RUNNING when the episode's time ran out."""
-    for node in bt.root.iterate():
-        if node.status == Status.RUNNING and getattr(node, "step", None) is not None:
-            return node
-    return None
-
-
-def _failed_leaf(bt: py_trees.trees.BehaviourTree) -> py_trees.behaviour.Behaviour | None:
-    """The leaf whose FAILURE failed the tree."""
-    for node in bt.root.iterate():
-        if node.status == Status.FAILURE and not node.children:
-            return node
-    return None

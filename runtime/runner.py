@@ -12,12 +12,11 @@ from skilang.bt.skill_behaviour import declaration_mismatch
 from skilang.bt.spec import TreeSpec
 from skilang.compiler import CompileResult, compile_file
 from skilang.diagnostics import render_text
-from skilang.model import TaskModel
+from skilang.model import ParameterDomain, TaskModel
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import EpisodeResult, run_episode
 from skilang.runtime.render import RenderError
 from skilang.runtime.scene import build_scene, place_start
-from skilang.runtime.trace import contact_peaks
 from skilang.runtime.watch_series import Watch, WatchError, watched_episode
 from skilang.runtime.world import (
     StartSet,
@@ -99,16 +98,17 @@ def check_runnable(
 
 
 def resolve_settings(
-    scenario: Scenario, settings: list[tuple[str, float, str | None]]
+    scenario: Scenario, settings: list[tuple[str, float, str | None]], fixed: bool = False
 ) -> dict[str, float | int | str]:
-    """`--set` values in SI units, checked against the learnable parameters."""
+    """`--set` values in SI units, checked against the parameters of the planned skills: the
+    learnable ones and, with `fixed`, the fixed ones (`param`, `fix`) too; without it a fixed
+    one is refused with the `free SKILL.PARAM` that makes it learnable."""
     out: dict[str, float | int | str] = {}
     for name, value, unit in settings:
-        p = scenario.parameter(name)
-        if p is None:
-            known = ", ".join(x.name for x in scenario.parameters) or "none"
+        p = _setting_domain(scenario, name, fixed)
+        if p.type == "choice":
             raise RunError(
-                f"--set {name}: not a learnable parameter of the plan (learnable: {known})"
+                f"--set {name}: a choice of {', '.join(p.choices)}; --set takes a number"
             )
         if unit is not None:
             try:
@@ -124,13 +124,41 @@ def resolve_settings(
     return out
 
 
+def _setting_domain(scenario: Scenario, name: str, fixed: bool) -> ParameterDomain:
+    """The domain of the planned skill parameter `name` (qualified), or RunError saying what
+    the name is instead."""
+    learnable = scenario.parameter(name)
+    if learnable is not None:
+        return learnable
+    if any(f.name == name for f in scenario.fixed):
+        skill, _, parameter = name.partition(".")
+        declared = scenario.task.skill(skill)
+        domain = None if declared is None else declared.parameter(parameter)
+        if fixed and domain is not None:
+            return domain
+        raise RunError(
+            f"--set {name}: a fixed parameter of the plan, not a learnable one; to learn it, "
+            f"free it in the task's learn block: `free {name}`"
+        )
+    learnables = ", ".join(x.name for x in scenario.parameters) or "none"
+    if not fixed:
+        raise RunError(
+            f"--set {name}: not a learnable parameter of the plan (learnable: {learnables})"
+        )
+    fixed_names = ", ".join(f.name for f in scenario.fixed) or "none"
+    raise RunError(
+        f"--set {name}: not a parameter of a planned skill (learnable: {learnables}; "
+        f"fixed: {fixed_names})"
+    )
+
+
 def summarize(result: EpisodeResult) -> dict[str, Any]:
     """An episode's metrics for `skilang run --json`: the contact-force peaks of the robot side
     (runtime/trace.py `contact_peaks`: the episode's, the touchdown's and the time of the first
     contact, s), the largest commanded force (sum of |F_x|, |F_y|, |F_z|, N) and the free
     objects' final positions (m, world)."""
     trace = result.trace
-    peaks = contact_peaks(trace)
+    peaks = result.peaks
     wrench = float(np.abs(trace.wrench[:, :3]).sum(axis=1).max()) if len(trace.t) else 0.0
     final = {k: [round(float(x), 4) for x in v[-1]] for k, v in trace.objects.items() if len(v)}
     first = peaks.first_contact_s
@@ -171,7 +199,9 @@ def run_task(
         raise RunError("the task does not compile (see the diagnostics above)")
     assert compiled.task and compiled.tree and compiled.scenario
     task, tree, scenario = compiled.task, compiled.tree, compiled.scenario
-    parameters = resolve_settings(scenario, settings)
+    parameters = resolve_settings(scenario, settings, fixed=True)
+    learned = {k: v for k, v in parameters.items() if scenario.parameter(k) is not None}
+    tree = tree.with_fixed({k: v for k, v in parameters.items() if k not in learned})
     check_runnable(task, tree, starts, start)
     if episode_s is None:
         episode_s = task.learn_settings.episode_s
@@ -185,10 +215,10 @@ def run_task(
             world = sample_world(task, seed, i, starts, start)
             if i == 0 and watch is not None:
                 result, written = watched_episode(
-                    task, tree, world, factory, parameters, horizon, watch
+                    task, tree, world, factory, learned, horizon, watch
                 )
             else:
-                result = run_episode(task, tree, world, factory, parameters, horizon)
+                result = run_episode(task, tree, world, factory, learned, horizon)
         except RenderError as exc:
             raise RunError(
                 f"offscreen rendering failed ({exc}); see docs/runtime.md#rendering"

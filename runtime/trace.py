@@ -79,6 +79,9 @@ class ContactPeaks:
     touchdown_N: float
     first_contact_s: float | None
     touchdowns: int = 0
+    #: when (s) the episode's peak and the touchdown peak were (None: no such force)
+    max_s: float | None = None
+    touchdown_s: float | None = None
 
 
 def contact_peaks(trace: Trace) -> ContactPeaks:
@@ -90,17 +93,27 @@ def contact_peaks(trace: Trace) -> ContactPeaks:
     force, t = force[:n], trace.t[:n]
     if n == 0:
         return ContactPeaks(0.0, 0.0, None)
+    top = int(np.argmax(force))
     touching = force > TOUCHDOWN_THRESHOLD_N
     if not touching.any():
-        return ContactPeaks(float(force.max()), 0.0, None)
+        return ContactPeaks(float(force[top]), 0.0, None, max_s=float(t[top]))
     dt = float(t[1] - t[0]) if n > 1 else 1.0
     free = max(1, round(TOUCHDOWN_FREE_S / dt))
     steps = np.arange(n)
     before = np.concatenate([[0], np.cumsum(touching)])  # touching steps before each step
     recent = before[steps] - before[np.maximum(steps - free, 0)]
     onsets = np.flatnonzero(touching & (recent == 0))
-    peak = max(float(force[(t >= t[i]) & (t <= t[i] + TOUCHDOWN_WINDOW_S)].max()) for i in onsets)
-    return ContactPeaks(float(force.max()), peak, float(t[onsets[0]]), int(onsets.size))
+    peak, when = max(_window_peak(force, t, int(i)) for i in onsets)
+    return ContactPeaks(
+        float(force[top]), peak, float(t[onsets[0]]), int(onsets.size), float(t[top]), when
+    )
+
+
+def _window_peak(force: np.ndarray, t: np.ndarray, onset: int) -> tuple[float, float]:
+    """The largest force (N) within TOUCHDOWN_WINDOW_S after step `onset`, and its time (s)."""
+    window = np.flatnonzero((t >= t[onset]) & (t <= t[onset] + TOUCHDOWN_WINDOW_S))
+    k = int(window[np.argmax(force[window])])
+    return float(force[k]), float(t[k])
 
 
 # Column layout of the recorder's block: one row per control step.
@@ -119,14 +132,14 @@ def _contact_force(
     robot_geoms: np.ndarray,
     block: np.ndarray,
     n: int,
-) -> None:
+) -> float:
     """Writes into row n of `block` (its contact columns) the net force (N, world) of the
     contacts `geom` (ncon, 2) on the robot-side geoms, from each contact's constraint forces in
     its frame (rows of `frame`: normal from geom1 to geom2, then the two tangents). Elliptic
     cones: the first efc row is the normal force, the next two the frictional forces along the
     tangents; pyramidal ones are decoded as `mju_decodePyramid` does. The force acts on geom2
     (the normal pushes geom2 away from geom1) and its opposite on geom1, as in
-    `mj_contactForce`."""
+    `mj_contactForce`. Returns the force's squared magnitude (N^2)."""
     fx = fy = fz = 0.0
     for c in range(geom.shape[0]):
         g1, g2 = geom[c, 0], geom[c, 1]
@@ -152,6 +165,7 @@ def _contact_force(
         fz += sign * (fn * frame[c, 2] + f1 * frame[c, 5] + f2 * frame[c, 8])
     row = block[n]
     row[_CONTACT], row[_CONTACT + 1], row[_CONTACT + 2] = fx, fy, fz
+    return fx * fx + fy * fy + fz * fz
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
@@ -247,9 +261,10 @@ class TraceRecorder:
         offset: np.ndarray,
         wrench: np.ndarray,
         tau: np.ndarray,
-    ) -> None:
+    ) -> float:
         """Row n: time t (s), the tool point and reference + offset (m), the commanded wrench
-        (N, Nm) and torques (Nm); the rest is read from MuJoCo's current data."""
+        (N, Nm) and torques (Nm); the rest is read from MuJoCo's current data. Returns the
+        squared magnitude (N^2) of the row's contact force (the arm's guard reads it)."""
         _record(
             n,
             t,
@@ -265,7 +280,7 @@ class TraceRecorder:
             self._bodies,
             self._block,
         )
-        _write_contact(self._data, self._pyramidal, self._robot_geoms, self._block, n)
+        return _write_contact(self._data, self._pyramidal, self._robot_geoms, self._block, n)
 
 
 _NO_FRICTION = np.zeros((0, 5))
@@ -273,11 +288,12 @@ _NO_FRICTION = np.zeros((0, 5))
 
 def _write_contact(
     data: mujoco.MjData, pyramidal: bool, robot_geoms: np.ndarray, block: np.ndarray, n: int
-) -> None:
+) -> float:
+    """Row n's contact force (see `_contact_force`); its squared magnitude (N^2)."""
     # free motion (no contact at all) skips fetching the contact arrays (~1 us of views)
     if data.ncon:
         contact = data.contact
-        _contact_force(
+        return _contact_force(
             contact.geom,
             contact.efc_address,
             contact.dim,
@@ -289,6 +305,7 @@ def _write_contact(
             block,
             n,
         )
+    return 0.0
 
 
 def robot_contact_force(data: mujoco.MjData, robot_geoms: np.ndarray) -> np.ndarray:

@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from skilang.units import parse_unit
+
 if TYPE_CHECKING:
     from skilang.world_graph import WorldGraph
 
@@ -308,6 +310,21 @@ class OptimizerSpec(Frozen):
     options: dict[str, float | int | str] = {}
 
 
+class Limit(Frozen):
+    """`require MEASURE <= BOUND UNIT`: an upper bound on a per-episode measure
+    (skilang.measures.MEASURES); an episode over it fails. `bound` in SI units, `unit` as the
+    task wrote it (for display)."""
+
+    measure: str
+    bound: float = Field(gt=0.0, allow_inf_nan=False)
+    unit: str
+
+    def text(self) -> str:
+        """`touchdown <= 30 N`, in the task's unit."""
+        shown = self.bound / parse_unit(self.unit).scale
+        return f"{self.measure} <= {shown:.6g} {self.unit}"
+
+
 class LearnSpec(Frozen):
     """The learn block's settings; these defaults are the one source of the defaults
     (skilang.schema's LEARN_SETTINGS and the runtime read them from here)."""
@@ -324,6 +341,11 @@ class LearnSpec(Frozen):
         le=1.0,
         description="`require success >= x`: the least success rate (a fraction in (0, 1]) a "
         "parameter set must reach over its worlds to be feasible; None: no requirement",
+    )
+    limits: list[Limit] = Field(
+        default=[],
+        description="`require MEASURE <= BOUND`: per-episode upper bounds; an episode over one "
+        "fails (and counts so for the success rate)",
     )
 
 

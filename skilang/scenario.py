@@ -11,7 +11,14 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from skilang.model import Objective, OptimizerSpec, ParameterDomain, Randomization, TaskModel
+from skilang.model import (
+    Limit,
+    Objective,
+    OptimizerSpec,
+    ParameterDomain,
+    Randomization,
+    TaskModel,
+)
 from skilang.plan import Plan
 
 SCENARIO_VERSION = 1
@@ -57,6 +64,8 @@ class Scenario(_Model):
     #: `require success >= x`: the least success rate (a fraction in (0, 1]) for a parameter
     #: set to be feasible; None: every parameter set is feasible
     require_success: float | None = Field(default=None, gt=0.0, le=1.0)
+    #: `require MEASURE <= BOUND`: per-episode upper bounds; an episode over one fails
+    limits: list[Limit] = []
     randomization: Randomization
     plan: Plan
     task: TaskModel
@@ -103,6 +112,7 @@ def build_scenario(task: TaskModel, plan: Plan) -> Scenario:
         fixed=fixed,
         objectives=settings.objectives,
         require_success=settings.require_success,
+        limits=settings.limits,
         randomization=task.randomization,
         plan=plan,
         task=task,

@@ -122,6 +122,7 @@ CASES: dict[str, str] = {
     "E721": LEARN % "    require success >= @@120 %",
     "E722": LEARN % "    require success >= 90 %\n    @@require success >= 0.8",
     "E723": LEARN % "    require success @@> 90 %",
+    "E724": LEARN % "    require touchdown <= @@30 %",
     "E801": WORLD.replace("goal inserted(peg, box)", "goal @@approach_of(home, box)") % "",
     "W101": WORLD.replace(
         "world {",
@@ -131,6 +132,7 @@ CASES: dict[str, str] = {
     % "",
     "W102": WORLD % "    @@spare: Peg { radius 5 mm }",
     "W104": WORLD.replace("%s", "") + "@@learn {\n    evaluations 3\n}\n",
+    "W107": LEARN % "    @@require touchdown <= 30 N",
     "W106": WORLD.replace("goal", "randomize {\n    box.pose.z += @@uniform(-0.5, 0) m\n}\ngoal")
     % "",
 }

@@ -21,7 +21,6 @@ from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import Rates, run_episode
 from skilang.runtime.learning.objectives import episode_objectives, mean_objectives
 from skilang.runtime.learning.space import Params
-from skilang.runtime.trace import contact_peaks
 from skilang.runtime.world import StartSet, WorldError, sample_world
 from skilang.scenario import Scenario
 
@@ -67,7 +66,7 @@ class WorldOutcome:
     runtime/trace.py `contact_peaks`), NaN where no episode ran (an invalid or error world)."""
 
     index: int
-    status: str  # success | failure | timeout | unstable | invalid | error
+    status: str  # success | failure | timeout | unstable | guard | limit | invalid | error
     success: bool
     objectives: dict[str, float]
     sim_s: float
@@ -133,7 +132,7 @@ def run_world(problem: Problem, request: Request, w: int) -> WorldOutcome:
             problem.horizon_s,
             rates.control_dt,
         )
-        peaks = contact_peaks(result.trace)
+        peaks = result.peaks
         outcome = WorldOutcome(
             index,
             result.status,

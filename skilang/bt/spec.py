@@ -178,6 +178,24 @@ class TreeSpec(_Spec):
         """The RunSkill leaves, in plan order."""
         return [n for n in self.leaves() if isinstance(n, RunSkillNode)]
 
+    def with_fixed(self, values: Mapping[str, int | float | str]) -> TreeSpec:
+        """This tree with the fixed parameters `values` names (qualified `skill.param`, SI
+        units) bound to those values in every step that runs the skill (`skilang run --set`
+        of a `param`); the rest unchanged.
+
+        Raises:
+            ValueError: a name that is no fixed parameter of a planned skill."""
+        fixed = {
+            parameter_key(n.skill, p.name)
+            for n in self.run_nodes()
+            for p in n.parameters
+            if not p.learnable
+        }
+        unknown = sorted(set(values) - fixed)
+        if unknown:
+            raise ValueError(f"not fixed parameters of the planned skills: {', '.join(unknown)}")
+        return self.model_copy(update={"root": _with_fixed(self.root, values)})
+
 
 def walk(
     node: SequenceNode | SelectorNode | ParallelNode | LeafNode,
@@ -187,6 +205,24 @@ def walk(
     if isinstance(node, CompositeNode):
         for child in node.children:
             yield from walk(child)
+
+
+def _with_fixed(
+    node: SequenceNode | SelectorNode | ParallelNode | LeafNode,
+    values: Mapping[str, int | float | str],
+) -> SequenceNode | SelectorNode | ParallelNode | LeafNode:
+    if isinstance(node, RunSkillNode):
+        bindings = [
+            p.model_copy(update={"value": values[key]})
+            if not p.learnable and (key := parameter_key(node.skill, p.name)) in values
+            else p
+            for p in node.parameters
+        ]
+        return node.model_copy(update={"parameters": bindings})
+    if isinstance(node, CompositeNode):
+        children = [_with_fixed(child, values) for child in node.children]
+        return node.model_copy(update={"children": children})
+    return node
 
 
 # ---- building the tree for a plan -----------------------------------------------------------

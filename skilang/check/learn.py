@@ -7,7 +7,16 @@ from skilang import ast
 from skilang.check.declarations import range_dimension
 from skilang.check.quantities import Ctx, to_si
 from skilang.check.scope import Scope
-from skilang.model import LearnSpec, Objective, OptimizerSpec, RewardTerm, SkillDef, SkillParameter
+from skilang.measures import MEASURES, Measure
+from skilang.model import (
+    LearnSpec,
+    Limit,
+    Objective,
+    OptimizerSpec,
+    RewardTerm,
+    SkillDef,
+    SkillParameter,
+)
 from skilang.plugins import PluginError
 from skilang.schema import LEARN_SETTINGS, OPTIMIZERS, REWARD_TERMS, WEIGHT, ArgSpec
 from skilang.units import DIMENSIONLESS, NAMED_DIMS, si_dim, si_unit
@@ -104,7 +113,7 @@ def check_learn(
     optimizer_seen = False
     objectives: list[Objective] = []
     # quantity -> where it is required and the fraction (None: the line was wrong)
-    required: dict[str, tuple[str, ast.Requirement, float | None]] = {}
+    required: dict[str, tuple[str, ast.Requirement, float | Limit | None]] = {}
     for block, file in blocks:
         ctx = scope.ctx(file)
         for s in block.settings:
@@ -177,6 +186,17 @@ def check_learn(
             "W104", "the learn block declares no objective: nothing to optimise", file, block.span
         )
     skills = _apply_fix_free(scope, blocks, skills)
+    limits = [v[2] for v in required.values() if isinstance(v[2], Limit)]
+    if limits and "success" not in required:
+        file, r, _ = next(v for v in required.values() if isinstance(v[2], Limit))
+        scope.bag.warning(
+            "W107",
+            "an episode over a limit fails, but without a success requirement the learner is "
+            "not kept to it",
+            file,
+            r.span,
+            "add `require success >= 90 %` (or the rate you need) to the learn block",
+        )
     defaults = LearnSpec()
     learning = LearnSpec(
         evaluations=int(settings.get("evaluations", defaults.evaluations)),
@@ -185,32 +205,70 @@ def check_learn(
         seed=int(settings.get("seed", defaults.seed)),
         optimizer=optimizer,
         objectives=objectives,
-        require_success=required["success"][2] if "success" in required else None,
+        require_success=_rate(required.get("success")),
+        limits=limits,
     )
     return learning, skills
 
 
-#: The quantities `require` can bound: what the learning loop measures of every evaluation.
-REQUIRABLE = ("success",)
+def _rate(entry: tuple[str, ast.Requirement, float | Limit | None] | None) -> float | None:
+    return entry[2] if entry is not None and isinstance(entry[2], float) else None
 
 
-def _requirement(scope: Scope, file: str, r: ast.Requirement) -> float | None:
-    """The fraction in (0, 1] that `require QUANTITY >= VALUE [%]` asks for, or None (with
-    the line's errors reported)."""
-    ok = True
-    if r.quantity.text not in REQUIRABLE:
+#: The rate `require` can bound from below; the per-episode measures it can limit from above
+#: are skilang.measures.MEASURES.
+RATES = ("success",)
+#: Every quantity a `require` line can name (completion, messages).
+REQUIRABLE = (*RATES, *MEASURES)
+
+
+def _unknown_quantity(scope: Scope, file: str, r: ast.Requirement) -> None:
+    scope.bag.error(
+        "E720",
+        f"unknown quantity '{r.quantity.text}' in a requirement",
+        file,
+        r.quantity.span,
+        f"rates (`>=`): {', '.join(RATES)}; per-episode limits (`<=`): "
+        + ", ".join(f"{m.name} ({m.dimension}, e.g. {m.unit})" for m in MEASURES.values()),
+    )
+
+
+def _either_kind(scope: Scope, file: str, r: ast.Requirement) -> None:
+    """The rest of a line whose quantity is unknown, checked against what either kind of
+    requirement takes (every error of the line is reported): `>=` or `<=`, and a value with
+    `%` (a rate) or a unit (a limit)."""
+    if r.op not in (">=", "<="):
         scope.bag.error(
-            "E720",
-            f"unknown quantity '{r.quantity.text}' in a requirement",
+            "E723",
+            f"a requirement is a rate's lower bound (`>=`) or a limit (`<=`), not `{r.op}`",
             file,
-            r.quantity.span,
-            f"quantities: {', '.join(REQUIRABLE)}",
+            r.op_span,
+            "for example `require success >= 90 %` or `require touchdown <= 30 N`",
         )
-        ok = False
+    if not r.percent and r.value.unit is None:
+        scope.bag.error(
+            "E721",
+            f"a bare number ({r.value.text}): a rate takes `%`, a limit its unit",
+            file,
+            r.value.span,
+        )
+
+
+def _requirement(scope: Scope, file: str, r: ast.Requirement) -> float | Limit | None:
+    """What `require QUANTITY OP VALUE` asks for: a rate's least fraction in (0, 1]
+    (`require success >= 90 %`), a measure's upper bound (`require touchdown <= 30 N`), or
+    None (with the line's errors reported)."""
+    if r.quantity.text in MEASURES:
+        return _limit(scope, file, r, MEASURES[r.quantity.text])
+    if r.quantity.text not in RATES:
+        _unknown_quantity(scope, file, r)
+        _either_kind(scope, file, r)
+        return None
+    ok = True
     if r.op != ">=":
         scope.bag.error(
             "E723",
-            f"a requirement is a lower bound written with `>=`, not `{r.op}`",
+            f"a required rate is a lower bound written with `>=`, not `{r.op}`",
             file,
             r.op_span,
             "for example `require success >= 90 %`",
@@ -242,6 +300,44 @@ def _requirement(scope: Scope, file: str, r: ast.Requirement) -> float | None:
         )
         return None
     return fraction if ok else None
+
+
+def _limit(scope: Scope, file: str, r: ast.Requirement, measure: Measure) -> Limit | None:
+    """`require MEASURE <= BOUND UNIT`: the bound in SI, dimension-checked (E402/E403), an
+    upper bound (E723) and positive (E724)."""
+    ok = True
+    if r.op != "<=":
+        scope.bag.error(
+            "E723",
+            f"a limit on '{measure.name}' is an upper bound written with `<=`, not `{r.op}`",
+            file,
+            r.op_span,
+            f"for example `require {measure.name} <= 50 {measure.unit}`",
+        )
+        ok = False
+    if r.percent:
+        scope.bag.error(
+            "E724",
+            f"'{measure.name}' is a {measure.dimension}: its limit takes a unit, not `%`",
+            file,
+            r.value.span,
+            f"for example `require {measure.name} <= 50 {measure.unit}`",
+        )
+        return None
+    bound = to_si(scope.ctx(file), r.value, measure.dim, f"the limit on '{measure.name}'")
+    if bound is None:
+        return None
+    if not bound > 0.0:
+        scope.bag.error(
+            "E724",
+            f"the limit on '{measure.name}' must be positive, got {r.value.text}"
+            + (f" {r.value.unit}" if r.value.unit else ""),
+            file,
+            r.value.span,
+        )
+        return None
+    unit = r.value.unit or si_unit(measure.dim)
+    return Limit(measure=measure.name, bound=bound, unit=unit) if ok else None
 
 
 def _broken_plugin(scope: Scope, file: str, name: ast.Name, what: str, exc: PluginError) -> None:
