@@ -311,6 +311,12 @@ def evaluation_row(ev: Evaluation, required: float | None) -> dict[str, Any]:
         "failed": bool(ev.error),
         "error": ev.error,
         "wall_s": ev.wall_s,
+        # why each world that did not succeed failed: a limit, the guard, a step's failure
+        "failures": [
+            {"world": o.index, "status": o.status, "message": o.message}
+            for o in ev.worlds
+            if not o.success
+        ],
     }
 
 
@@ -351,6 +357,7 @@ def run_document(root: Root, folder: Path, *, since: int = -1) -> dict[str, Any]
         "parameters": [p.model_dump() for p in records.scenario.parameters],
         "objectives": [{"name": o.name, "direction": o.direction} for o in objectives],
         "requirement": required,
+        "limits": [limit.text() for limit in s.limits],
         "evaluations_list": [evaluation_row(e, required) for e in evs if e.id > since],
         "failed_evaluations": sum(1 for e in evs if e.error),
         "front": [e.id for e in front.evaluations] if front else [],
@@ -378,6 +385,7 @@ def absent_document(root: Root, folder: Path, why: str) -> dict[str, Any]:
         "parameters": [],
         "objectives": [],
         "requirement": settings.require_success,
+        "limits": [limit.text() for limit in settings.limits],
         "evaluations_list": [],
         "failed_evaluations": 0,
         "front": [],

@@ -107,6 +107,7 @@ def _compiled_parts(result: CompileResult) -> dict[str, Any]:
             "fixed": [p.model_dump(mode="json") for p in scenario.fixed],
             "objectives": [o.model_dump(mode="json") for o in scenario.objectives],
             "require_success": scenario.require_success,
+            "limits": [limit.text() for limit in scenario.limits],
             "randomization": scenario.randomization.model_dump(mode="json"),
         }
     return parts

@@ -11,8 +11,9 @@ from __future__ import annotations
 from functools import cached_property
 from typing import TYPE_CHECKING, Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from skilang.measures import MEASURES
 from skilang.units import parse_unit
 
 if TYPE_CHECKING:
@@ -318,6 +319,20 @@ class Limit(Frozen):
     measure: str
     bound: float = Field(gt=0.0, allow_inf_nan=False)
     unit: str
+
+    @model_validator(mode="after")
+    def _measured_in_its_dimension(self) -> Limit:
+        # a limit read back from a run's records must be one the checker could have made
+        measure = MEASURES.get(self.measure)
+        if measure is None:
+            raise ValueError(f"unknown measure {self.measure!r} (one of {', '.join(MEASURES)})")
+        try:
+            dim = parse_unit(self.unit).dim
+        except (ValueError, ArithmeticError):
+            raise ValueError(f"{self.measure}: not a unit: {self.unit!r}") from None
+        if dim != measure.dim:
+            raise ValueError(f"{self.measure}: {self.unit!r} is not a unit of {measure.dimension}")
+        return self
 
     def text(self) -> str:
         """`touchdown <= 30 N`, in the task's unit."""

@@ -286,8 +286,11 @@ def _run(tmp_path: Path, peg: CompileResult, n: int = 2) -> RunDirectory:
 def test_evaluations_csv_round_trips_the_force_columns(tmp_path: Path, peg: CompileResult) -> None:
     run = _run(tmp_path, peg)
     header, first = run.evaluations_path.read_text().splitlines()[:2]
-    assert ",statuses,max_contact_N,touchdown_N,sim_s," in header
-    assert ",0:success;1:invalid,0:31.25;1:nan,0:12.5;1:nan," in first
+    assert ",statuses,max_contact_N,touchdown_N,reasons,sim_s," in header
+    assert (
+        ',0:success;1:invalid,0:31.25;1:nan,0:12.5;1:nan,"{""1"":["""",""cannot start""]}",'
+        in first
+    )
     got = [ev for ev, _ in run.read()]
     for ev, want in zip(got, (_evaluation(0), _evaluation(1)), strict=True):
         for w, x in zip(ev.worlds, want.worlds, strict=True):
@@ -316,14 +319,17 @@ def test_damaged_force_columns_are_refused_with_file_line_and_column(
         run.read()
 
 
-def test_a_run_directory_from_before_the_force_columns_is_refused_clearly(
-    tmp_path: Path, peg: CompileResult
+@pytest.mark.parametrize("later", [LATER_COLUMNS, LATER_COLUMNS[-1:]])
+def test_a_run_directory_from_before_the_later_columns_is_refused_clearly(
+    later: tuple[str, ...], tmp_path: Path, peg: CompileResult
 ) -> None:
     run = _run(tmp_path, peg, 1)
     lines = run.evaluations_path.read_text().splitlines()
-    header = [c for c in lines[0].split(",") if c not in LATER_COLUMNS]
+    header = [c for c in lines[0].split(",") if c not in later]
     run.evaluations_path.write_text(",".join(header) + "\n")
-    with pytest.raises(RunDirectoryError, match=r"csv:1: not this run's columns: .*older skilang"):
+    with pytest.raises(
+        RunDirectoryError, match=rf"csv:1: not this run's columns: .*older skilang.*{later[-1]}"
+    ):
         run.read()
 
 

@@ -36,7 +36,7 @@ from skilang.runtime.learning.validation_file import wilson_interval
 
 KEYS = {
     "format", "version", "task", "task_file", "task_hash", "run", "evaluation", "rank",
-    "selected_by", "parameters", "learning", "created",
+    "selected_by", "parameters", "limits", "learning", "created",
 }  # fmt: skip
 
 
@@ -115,8 +115,10 @@ def test_the_policy_document(tmp_path: Path) -> None:
         "objectives": {"insertion": 1.0, "force": 2.0},
         "feasible": None,  # the run had no requirement
     }
+    assert document["limits"] == []  # the run had none
     path = write_policy(tmp_path / "policy.json", document)
-    assert read_policy(path).model_dump(exclude_defaults=True) == document
+    read = read_policy(path).model_dump(exclude_defaults=True)
+    assert read == {k: v for k, v in document.items() if k != "limits"}
 
 
 def test_the_validated_choice_carries_its_validation(tmp_path: Path) -> None:

@@ -6,6 +6,7 @@ a killed learner left behind. Real episodes on tiny budgets (0.2 s, 1 world)."""
 from __future__ import annotations
 
 import contextlib
+import csv
 import errno
 import json
 import os
@@ -89,6 +90,37 @@ def test_rows_round_trip_one_line_each(space: SearchSpace, tmp_path: Path) -> No
     assert got[1][0].error == "line break "  # one row is one line of the file
     assert got[2][0].objectives == {"insertion": 12.0, "force": 3.5}
     assert run.evaluations_path.read_bytes().count(b"\n") == 4
+
+
+def test_why_each_world_failed_round_trips(space: SearchSpace, tmp_path: Path) -> None:
+    run = RunDirectory(tmp_path, space, ["insertion", "force"])
+    ev = _evaluation(0)
+    ev.worlds[1].failed_step = "step 4 peg_insertion(arm, peg, box, above)"
+    ev.worlds[1].message = "limit touchdown 41.2 N > 30 N in step 4 peg_insertion(...); a\nb"
+    run.append(ev, 0.0)
+    ((got, _),) = run.read()
+    assert (got.worlds[1].failed_step, got.worlds[1].message) == (
+        "step 4 peg_insertion(arm, peg, box, above)",
+        "limit touchdown 41.2 N > 30 N in step 4 peg_insertion(...); a\nb",
+    )
+    assert got.worlds[0].message == "" and run.evaluations_path.read_bytes().count(b"\n") == 2
+
+
+@pytest.mark.parametrize(
+    "reasons",
+    ['{"0":["s","m"]}', '{"7":["s","m"]}', '["s"]', '{"1":["s"]}', '{"1":[1,"m"]}', "{", "[" * 99],
+)
+def test_a_damaged_reasons_field_is_refused(
+    reasons: str, space: SearchSpace, tmp_path: Path
+) -> None:
+    run = _directory(tmp_path, space, 1)
+    with run.evaluations_path.open(newline="") as f:
+        header, row = list(csv.reader(f))
+    row[header.index("reasons")] = reasons
+    with run.evaluations_path.open("w", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerows([header, row])
+    with pytest.raises(RunDirectoryError, match=r"evaluations.csv:2: reasons "):
+        run.read()
 
 
 def test_a_torn_last_row_is_reported_cut_and_rerun(space: SearchSpace, tmp_path: Path) -> None:

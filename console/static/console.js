@@ -199,8 +199,13 @@ function parametersTable(params) {
       h("td", {}, p.unit), h("td", {}, priorText(p)), h("td", {}, fmt(p.default, p.unit)))));
 }
 
-function objectivesView(objectives, required) {
+function limitsView(limits) {
+  return (limits || []).length ? h("p", {}, "Limits (an episode over one fails): ", h("b", {}, limits.join(", "))) : null;
+}
+
+function objectivesView(objectives, required, limits) {
   return h("div", {}, required ? h("p", {}, "Requirement: success in at least ", h("b", {}, pct(required)), " of an evaluation's worlds") : null,
+    limitsView(limits),
     objectives.map((o) => h("div", {}, h("b", {}, `${o.name} `), h("span", { class: "muted" }, o.direction),
       h("ul", {}, (o.terms || []).map((t) => h("li", {}, `${t.name} × ${t.weight}`,
         Object.keys(t.args || {}).length ? ` { ${Object.entries(t.args).map(([k, v]) => `${k} ${v}`).join(", ")} }` : ""))))));
@@ -282,7 +287,7 @@ async function showTask(path) {
     parts.push(h("section", { class: "card" }, h("h3", {}, "Learnable parameters"),
       s.parameters.length ? parametersTable(s.parameters) : h("p", { class: "muted" }, "none")),
     h("div", { class: "grid2" },
-      h("section", { class: "card", id: "objectives" }, h("h3", {}, "Objectives"), objectivesView(s.objectives, s.require_success)),
+      h("section", { class: "card", id: "objectives" }, h("h3", {}, "Objectives"), objectivesView(s.objectives, s.require_success, s.limits)),
       h("section", { class: "card", id: "randomization" }, h("h3", {}, "Randomisation"), randomizationView(s.randomization))),
     h("section", { class: "card" }, h("h3", {}, "Learn"), learnForm(doc)));
   }
@@ -391,6 +396,7 @@ function progressView() {
         h("div", {}, h("b", {}, num(run.hypervolume)), "hypervolume"),
         h("div", {}, h("b", {}, failed.length), "failed"),
         h("div", {}, h("b", { id: "eta" }, running ? duration(run.eta_s) : "—"), "left (estimate)")),
+      limitsView(run.limits),
       h("div", { class: "plot small", id: "hv-plot" })),
     h("section", { class: "card" }, h("h3", {}, "Latest evaluations"), evaluationsTable(latest)),
     failed.length ? h("section", { class: "card" }, h("h3", {}, "Failed evaluations"),
@@ -404,9 +410,18 @@ function progressView() {
 
 function evaluationsTable(list) {
   const names = run.objectives.map((o) => o.name);
-  return h("table", {}, h("tr", {}, ["id", ...names, "success", "feasible"].map((c, k) => h("th", { class: k && k <= names.length + 1 ? "num" : "" }, c))),
+  return h("table", {}, h("tr", {}, ["id", ...names, "success", "feasible", "failed worlds"].map((c, k) => h("th", { class: k && k <= names.length + 1 ? "num" : "" }, c))),
     list.map((e) => h("tr", {}, h("td", {}, e.id), names.map((n) => h("td", { class: "num" }, num(e.objectives[n]))),
-      h("td", { class: "num" }, pct(e.success_rate)), h("td", {}, e.feasible ? "yes" : "no"))));
+      h("td", { class: "num" }, pct(e.success_rate)), h("td", {}, e.feasible ? "yes" : "no"),
+      h("td", { title: (e.failures || []).map((f) => `world ${f.world}: ${f.status}${f.message ? ` (${f.message})` : ""}`).join("\n") },
+        failureCounts(e.failures || [])))));
+}
+
+// "2 limit, 1 guard": how many of an evaluation's worlds failed, by status
+function failureCounts(failures) {
+  const counts = new Map();
+  for (const f of failures) counts.set(f.status, (counts.get(f.status) || 0) + 1);
+  return [...counts].map(([status, n]) => `${n} ${status}`).join(", ");
 }
 
 // ---- front -------------------------------------------------------------------------------------

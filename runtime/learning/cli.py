@@ -172,6 +172,9 @@ def _print_front(
                     f"{params}",
                     file=out,
                 )
+    limits = _limits_text(summary.get("settings", {}).get("limits", []))
+    if limits:
+        print(f"  limits: {limits} (an episode over one failed)", file=out)
     for item in front:
         params = ", ".join(
             f"{k}={v}" if isinstance(v, str) else f"{k}={v:.4g}" for k, v in item["params"].items()
@@ -541,6 +544,9 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         f"{len(names)} {args.starts} start(s) x {args.worlds} fresh worlds, seed "
         f"{report['seed']}, {report['seed_source']}"
     )
+    limits = _limits_text(report.get("limits", []))
+    if limits:
+        print(f"limits: {limits} (an episode over one failed)")
     objectives = [o["name"] for o in report["objectives"]]
     for s in report["solutions"]:
         means = ", ".join(
@@ -560,6 +566,22 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     )
     print(f"wrote {path}" + (" (replacing the earlier validation)" if replaces else ""))
     return 0
+
+
+def _limits_text(limits: list[Any]) -> str:
+    """`touchdown <= 30 N, max_contact <= 50 N` of a record's limits (Limit fields); a damaged
+    entry is left out."""
+    from pydantic import ValidationError
+
+    from skilang.model import Limit
+
+    shown = []
+    for entry in limits if isinstance(limits, list) else []:
+        try:
+            shown.append(Limit.model_validate(entry).text())
+        except ValidationError:
+            continue
+    return ", ".join(shown)
 
 
 def _requirement_mark(solution: dict[str, Any], required: float | None) -> str:

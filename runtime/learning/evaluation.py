@@ -63,7 +63,11 @@ UNUSABLE = ("invalid", "error")
 @dataclass
 class WorldOutcome:
     """One world's episode. `max_contact_N` and `touchdown_N`: its contact-force peaks (N,
-    runtime/trace.py `contact_peaks`), NaN where no episode ran (an invalid or error world)."""
+    runtime/trace.py `contact_peaks`), NaN where no episode ran (an invalid or error world).
+    `message`: why a world did not succeed (`step 4 peg_insertion(...): ...`, `limit touchdown
+    41.2 N > 30 N in step 4 ...`, the world or exception error); `failed_step` the plan step
+    it failed, timed out or broke a limit in (`step 1 go_to_linear(arm, home, approach)`;
+    empty where none was running)."""
 
     index: int
     status: str  # success | failure | timeout | unstable | guard | limit | invalid | error
@@ -74,6 +78,7 @@ class WorldOutcome:
     wall_s: float = 0.0  # compute seconds of this world's episode (not recorded)
     max_contact_N: float = math.nan
     touchdown_N: float = math.nan
+    failed_step: str = ""
 
 
 @dataclass
@@ -139,8 +144,10 @@ def run_world(problem: Problem, request: Request, w: int) -> WorldOutcome:
             result.success,
             values,
             result.duration_s,
+            "" if result.success else result.message,
             max_contact_N=peaks.max_N,
             touchdown_N=peaks.touchdown_N,
+            failed_step=result.failed_step or "",
         )
     except WorldError as exc:  # a randomised world the robot cannot start from
         outcome = WorldOutcome(index, "invalid", False, {}, 0.0, str(exc))

@@ -102,6 +102,8 @@ def export_solution(
             }
             for p in compiled.scenario.parameters
         },
+        # the run's limits: a world over one failed, in learning and in validation
+        "limits": [limit.model_dump() for limit in settings.limits],
         "learning": {
             "success_rate": success_rate,
             "objectives": pset.source["learning_objectives"],

@@ -284,6 +284,7 @@ def learn(
                     executor=executor or "local",
                     address=address,
                     require_success=getattr(spec, "require_success", None),
+                    limits=list(spec.limits),
                     task_hash=task_hash(compiled.check),
                 )
             except ValidationError as exc:
@@ -608,6 +609,7 @@ class _Loop:
             "workers": self.settings.workers,
             "executor": self.settings.executor,
             "require_success": self.settings.require_success,
+            "limits": [limit.model_dump() for limit in self.settings.limits],
         }
         summary = summary_dict(self.evaluations, self.objectives, front, settings, timing)
         try:

@@ -8,6 +8,7 @@ A policy file is a JSON document (`skilang export RUN_DIR#K --out FILE`):
      "task_hash": "sha256:<64 hex digits>",          # task_hash: the task's sources
      "run": "/abs/runs/quick", "evaluation": 17, "rank": 0, "selected_by": "rank",
      "parameters": {"peg_insertion.radius": {"value": 0.012, "unit": "m", "shown": "12 mm"}},
+     "limits": [{"measure": "touchdown", "bound": 30.0, "unit": "N"}],   # the run's
      "learning": {"success_rate": 1.0, "objectives": {...}, "feasible": true},
      "validation": {"known": {...}},                 # only where the run validated it
      "created": "2025-01-01T00:00:00+00:00"}
@@ -44,6 +45,7 @@ from pydantic import (
 from skilang.diagnostics import printable
 from skilang.fileio import atomic_write
 from skilang.frontend import task_hash
+from skilang.model import Limit
 from skilang.runtime.learning.records import read_json_file, settings_error
 from skilang.units import DIMENSIONLESS, UnitError, dim_name, parse_unit, si_dim
 
@@ -144,6 +146,9 @@ class PolicyDocument(_Strict):
     # how the solution was picked: its rank (RUN_DIR#K) or the validation's choice (#chosen)
     selected_by: Literal["rank", "validation"]
     parameters: dict[StrictStr, PolicyParameter]
+    # the run's limits (`require touchdown <= 30 N`, SI): the task enforces them when the
+    # policy runs; older files hold none
+    limits: list[Limit] = []
     learning: PolicyLearning
     validation: dict[Literal["known", "unknown", "all"], PolicyValidation] | None = None
     created: StrictStr

@@ -35,6 +35,7 @@ import math
 import os
 import signal
 import stat
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -53,7 +54,8 @@ from pydantic import (
 
 from skilang import fileio
 from skilang.diagnostics import shortened
-from skilang.jsonio import JSONInputError, kind_of, read_json_bounded
+from skilang.jsonio import JSONInputError, kind_of, loads_bounded, read_json_bounded
+from skilang.model import Limit
 from skilang.runtime.learning.evaluation import Evaluation, WorldOutcome
 from skilang.runtime.learning.executor import EXECUTORS
 from skilang.runtime.learning.optimizers import BACKENDS, OptimizerError, check_options, resolve
@@ -70,8 +72,12 @@ _SETTINGS_MAX_BYTES = 1 << 20
 #: Per-world contact-force peaks (N, `world:value;...` like `statuses`; `nan`: no episode ran),
 #: after `statuses`. Run directories written before them lack these columns.
 FORCE_COLUMNS = ("max_contact_N", "touchdown_N")
-#: Columns newer than the rest: a file without them was written by an older skilang.
-LATER_COLUMNS = ("feasible", *FORCE_COLUMNS)
+#: Why each world that did not succeed failed, after the force columns: a JSON object
+#: `{"WORLD": [STEP, MESSAGE]}` (the plan step, empty where none ran, and the message).
+REASONS = "reasons"
+_REASONS_MAX_BYTES = 1 << 20
+#: Columns newer than the rest: a file without some of them was written by an older skilang.
+LATER_COLUMNS = ("feasible", *FORCE_COLUMNS, REASONS)
 
 
 class RunDirectoryError(ValueError):
@@ -109,6 +115,9 @@ class RunSettings(BaseModel):
     recorded: Annotated[StrictInt, Field(ge=0)] = 0
     # the learn block's `require success >= X` (a fraction) the run was started with
     require_success: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] | None = None
+    # the learn block's limits (`require touchdown <= 30 N`, bounds in SI) the run started
+    # with: an episode over one failed (older runs: none recorded)
+    limits: list[Limit] = []
     # the task's content hash when the run started (skilang.frontend.task_hash): a task edited
     # since is refused by validate, export and the console's watch (older runs: None)
     task_hash: Annotated[StrictStr, Field(pattern=r"^sha256:[0-9a-f]{64}$")] | None = None
@@ -309,6 +318,7 @@ class RunDirectory:
             "worlds",
             "statuses",
             *FORCE_COLUMNS,
+            REASONS,
             "sim_s",
             "wall_s",
             "optimizer_s",
@@ -365,6 +375,7 @@ class RunDirectory:
             len(ev.worlds),
             ";".join(f"{o.index}:{_one_line(o.status)}" for o in ev.worlds),
             *(";".join(f"{o.index}:{getattr(o, c):.6g}" for o in ev.worlds) for c in FORCE_COLUMNS),
+            _reasons(ev),
             f"{ev.sim_s:.3f}",
             f"{ev.wall_s:.3f}",
             f"{optimizer_s:.4f}",
@@ -463,11 +474,13 @@ class RunDirectory:
         if not lines:
             return [], cut, line
         header = self._fields(lines[0], 1)
-        if header == [c for c in self.columns if c not in LATER_COLUMNS]:
+        missing = [c for c in self.columns if c not in header]
+        older = header == [c for c in self.columns if c in header]
+        if missing and older and set(missing) <= set(LATER_COLUMNS):
             raise RunDirectoryError(
-                f"{path}:1: not this run's columns: written by an older skilang, before the "
-                f"feasibility and contact-force columns ({', '.join(LATER_COLUMNS)}); this "
-                "version cannot continue it: start a new run"
+                f"{path}:1: not this run's columns: written by an older skilang, before "
+                f"the columns {', '.join(missing)}; this version cannot continue it: start "
+                "a new run"
             )
         if header != self.columns:
             raise RunDirectoryError(
@@ -567,6 +580,7 @@ class RunDirectory:
                 )
             for o, force in zip(outcomes, forces, strict=True):
                 setattr(o, column, force)
+        self._read_reasons(rec[REASONS], outcomes, bad)
         if sum(o.success for o in outcomes) != successes or success_rate > 1.0:
             raise bad("successes", "does not match the statuses")
         feasible = rec["feasible"].strip()
@@ -588,6 +602,32 @@ class RunDirectory:
             )
         return ev, number_of("optimizer_s", low=0.0)
 
+    def _read_reasons(
+        self,
+        text: str,
+        outcomes: list[WorldOutcome],
+        bad: Callable[[str, str], RunDirectoryError],
+    ) -> None:
+        """The `reasons` column into the outcomes of the worlds that did not succeed."""
+        try:
+            document = loads_bounded(
+                text, max_bytes=_REASONS_MAX_BYTES, what=str(self.evaluations_path)
+            )
+        except JSONInputError as exc:
+            raise bad(REASONS, f"not JSON: {exc}") from None
+        by_index = {str(o.index): o for o in outcomes if not o.success}
+        if not isinstance(document, dict) or not set(document) <= set(by_index):
+            raise bad(REASONS, "not an object keyed by the failed worlds of the statuses")
+        for index, entry in document.items():
+            if not (
+                isinstance(entry, list)
+                and len(entry) == 2
+                and all(isinstance(x, str) for x in entry)
+            ):
+                raise bad(REASONS, f"world {index}: not [step, message]")
+            outcome = by_index[index]
+            outcome.failed_step, outcome.message = entry
+
     @staticmethod
     def _forces(text: str, indices: list[int]) -> list[float] | None:
         """The values of `world:force;...` for exactly the worlds `indices`, in order (each a
@@ -606,6 +646,16 @@ class RunDirectory:
                 return None
             out.append(x)
         return out
+
+
+def _reasons(ev: Evaluation) -> str:
+    """The `reasons` field of `ev`: the failed worlds' steps and messages, one line of JSON."""
+    reasons = {
+        str(o.index): [o.failed_step, o.message]
+        for o in ev.worlds
+        if not o.success and (o.failed_step or o.message)
+    }
+    return json.dumps(reasons, ensure_ascii=False, separators=(",", ":"))
 
 
 def _one_line(value: Any) -> Any:

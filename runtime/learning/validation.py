@@ -236,6 +236,8 @@ def validate(
         "z": Z95,
         "objectives": summary["objectives"],
         "required_success": required,
+        # the run's limits (run.json): a validation episode over one failed as in learning
+        "limits": [limit.model_dump() for limit in settings.limits],
         "front_evaluations": summary["evaluations"],
         "front_size": len(ids),
         "validated": len(solutions),
