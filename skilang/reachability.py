@@ -425,32 +425,22 @@ def reachable_atoms(task: TaskModel, stop_at: set[GroundAtom] | None = None) -> 
 
 
 def unreachable_goals(task: TaskModel) -> list[tuple[Condition, str]]:
-    """Goal conditions that no sequence of skills can make true, with the reason."""
+    """Goal conditions that no sequence of skills can make true, with the reason: for a goal
+    some skill adds, the precondition of that skill that can never hold, and why (followed
+    down to a fact nothing states, `_Explainer`)."""
     wanted = {(c.predicate, *c.args) for c in task.goal if not c.negated}
     reachable = reachable_atoms(task, stop_at=wanted)
     negated = {(c.predicate, *c.args) for c in task.goal if c.negated}
     init = {a for f in task.facts if (a := (f.predicate, *f.args)) in negated} if negated else set()
     actions = [s for s in task.skills if s.is_action]
     out: list[tuple[Condition, str]] = []
+    explainer: _Explainer | None = None
     for cond in task.goal:
         atom = (cond.predicate, *cond.args)
         if not cond.negated and atom not in reachable:
-            adders = sorted(
-                {
-                    s.name
-                    for s in actions
-                    for c in s.post
-                    if c.predicate == cond.predicate and not c.negated
-                }
-            )
-            if adders:
-                why = (
-                    f"the skills that add '{cond.predicate}' ({', '.join(adders)}) can never "
-                    "have their preconditions met for these arguments"
-                )
-            else:
-                why = f"no skill adds '{cond.predicate}' and the world facts do not hold it"
-            out.append((cond, why))
+            # an unreached goal means the fixpoint ran to its end: `reachable` is complete
+            explainer = explainer or _Explainer(task, reachable)
+            out.append((cond, explainer.goal(cond)))
         elif cond.negated and atom in init:
             deleters = [
                 s.name
@@ -461,3 +451,159 @@ def unreachable_goals(task: TaskModel) -> list[tuple[Condition, str]]:
             if not deleters:
                 out.append((cond, f"'{cond.predicate}' holds in the world and no skill removes it"))
     return out
+
+
+@dataclass(frozen=True)
+class _Pattern:
+    """An atom a skill needs, its arguments bound where the atom it would add fixes them:
+    `values[i]` is the object, or None for a parameter left free (any object of
+    `types[i]`), shown as `?name`."""
+
+    predicate: str
+    values: tuple[str | None, ...]
+    names: tuple[str, ...]
+    types: tuple[str | None, ...]
+
+    def text(self) -> str:
+        return f"{self.predicate}({', '.join(self.names)})"
+
+
+#: How many skills deep an explanation follows a precondition that can never hold.
+_EXPLAIN_DEPTH = 3
+
+
+class _Explainer:
+    """Why an unreachable atom can never hold, in words, from the complete set of reachable
+    atoms: the skills that would add it, the first precondition of each that no reachable
+    atom matches, and, while one skill is the only way, why that precondition never holds.
+    Only an explanation: where no single precondition is to blame (they hold one by one,
+    never together) it says so instead."""
+
+    def __init__(self, task: TaskModel, reachable: set[GroundAtom]) -> None:
+        self.members = _members(task)
+        self.actions = [s for s in task.skills if s.is_action]
+        self.by_predicate: dict[str, list[GroundAtom]] = {}
+        for atom in reachable:
+            self.by_predicate.setdefault(atom[0], []).append(atom)
+
+    def goal(self, cond: Condition) -> str:
+        """The reason goal `cond` (positive, unreachable) can never hold."""
+        pattern = _Pattern(
+            cond.predicate, tuple(cond.args), tuple(cond.args), (None,) * len(cond.args)
+        )
+        if not self._adds(cond.predicate):
+            return f"no skill adds '{cond.predicate}' and the world facts do not hold it"
+        return self._producers(pattern, _EXPLAIN_DEPTH, frozenset())
+
+    def _adds(self, predicate: str) -> bool:
+        return any(c.predicate == predicate and not c.negated for s in self.actions for c in s.post)
+
+    def _never(self, pattern: _Pattern, depth: int, seen: frozenset[_Pattern]) -> str:
+        """What follows "`pattern`, which ...": why no world fact and no skill makes it hold."""
+        if not self._adds(pattern.predicate):
+            return "no world fact states and no skill adds"
+        if depth <= 0 or pattern in seen:
+            return "can never hold"
+        return "can never hold: no world fact states it, and " + self._producers(
+            pattern, depth, seen
+        )
+
+    def _producers(self, pattern: _Pattern, depth: int, seen: frozenset[_Pattern]) -> str:
+        """The skills that would add `pattern`, each with the precondition that blocks it."""
+        producers = self._bindings(pattern)
+        if not producers:
+            return f"no skill adds '{pattern.predicate}' for these arguments"
+        seen = seen | {pattern}
+        single = len(producers) == 1
+        clauses = []
+        for skill, binding in producers:
+            blocker = self._blocker(skill, binding)
+            if blocker is None:
+                clauses.append(
+                    f"{skill.name} never has its preconditions met together for these arguments"
+                )
+            elif isinstance(blocker, str):
+                clauses.append(f"{skill.name} needs '{blocker}', which is false here")
+            else:
+                # one skill: follow its blocker down; several: one level each, kept short
+                why = self._never(blocker, depth - 1 if single else 0, seen)
+                clauses.append(f"{skill.name} needs '{blocker.text()}', which {why}")
+        if single:
+            return f"{clauses[0].replace(' needs', ', the skill that adds it, needs', 1)}"
+        return "none of the skills that add it can apply: " + "; ".join(clauses)
+
+    def _bindings(self, pattern: _Pattern) -> list[tuple[SkillDef, Binding]]:
+        """Per skill, the first of its effects that would add `pattern`, as the binding of
+        the skill's parameters it fixes (a parameter whose object is not of its type, or is
+        bound twice to different objects, rules the effect out)."""
+        out: list[tuple[SkillDef, Binding]] = []
+        for skill in self.actions:
+            types = {p.name: p.type for p in skill.params}
+            for c in skill.post:
+                if c.negated or c.predicate != pattern.predicate:
+                    continue
+                if len(c.args) != len(pattern.values):
+                    continue
+                binding: Binding = {}
+                ok = True
+                for arg, value in zip(c.args, pattern.values, strict=True):
+                    if arg not in types:  # a constant of the skill
+                        ok = value is None or value == arg
+                    elif value is not None:
+                        ok = value in self.members(types[arg])[0] and (
+                            binding.setdefault(arg, value) == value
+                        )
+                    if not ok:
+                        break
+                if ok:
+                    out.append((skill, binding))
+                    break
+        return out
+
+    def _blocker(self, skill: SkillDef, binding: Binding) -> _Pattern | str | None:
+        """The first precondition of `skill` under `binding` that no reachable atom matches
+        (a pattern), or a comparison of bound arguments that is false (its text); None when
+        each holds on its own. Negative preconditions are ignored, as the fixpoint ignores
+        them."""
+        types = {p.name: p.type for p in skill.params}
+        # a parameter whose type has one object is that object (the task's one arm)
+        binding = dict(binding)
+        for name, type_name in types.items():
+            only = self.members(type_name)[1]
+            if name not in binding and len(only) == 1:
+                binding[name] = only[0]
+        for c in skill.pre:
+            if c.is_equality:
+                left, right = (binding.get(a, a) if a in types else a for a in c.args)
+                known = all(a not in types or a in binding for a in c.args)
+                if known and (left == right) == c.negated:
+                    return Condition(
+                        predicate=c.predicate, args=[left, right], negated=c.negated
+                    ).text()
+                continue
+            if c.negated:
+                continue
+            values = tuple(binding.get(a) if a in types else a for a in c.args)
+            pattern = _Pattern(
+                c.predicate,
+                values,
+                tuple(v if v is not None else f"?{a}" for a, v in zip(c.args, values, strict=True)),
+                tuple(types[a] if v is None else None for a, v in zip(c.args, values, strict=True)),
+            )
+            if not self._holds(pattern):
+                return pattern
+        return None
+
+    def _holds(self, pattern: _Pattern) -> bool:
+        """Whether a reachable atom matches `pattern` (a free argument: any object of its
+        type; a parameter free twice is not required to match the same object, so this may
+        say yes where it is no, never the other way)."""
+        for atom in self.by_predicate.get(pattern.predicate, ()):
+            if len(atom) - 1 != len(pattern.values):
+                continue
+            if all(
+                (obj == value) if value is not None else (t is None or obj in self.members(t)[0])
+                for obj, value, t in zip(atom[1:], pattern.values, pattern.types, strict=True)
+            ):
+                return True
+        return False

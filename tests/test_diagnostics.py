@@ -225,3 +225,28 @@ def test_force_in_mm_names_both_units(tmp_path: Path) -> None:
     (d,) = check_file(str(path)).diagnostics
     assert d.code == "E402"
     assert "force" in d.message and "'mm'" in d.message and "length" in d.message
+
+
+def test_e801_names_the_precondition_that_can_never_hold(tmp_path: Path) -> None:
+    # the paper's peg task without `holding(arm, peg)`: the insertion needs the held peg, and
+    # the one skill that could give it (pick) needs an approach pose of the peg nothing states
+    path = tmp_path / "t.sk"
+    path.write_text(WORLD.replace("    holding(arm, peg)\n", "") % "")
+    (d,) = [d for d in check_file(str(path)).diagnostics if d.code == "E801"]
+    assert (d.line, d.column) == (13, 6)  # the goal literal, as before
+    assert "peg_insertion, the skill that adds it, needs 'holding(arm, peg)'" in d.message
+    assert "which can never hold: no world fact states it" in d.message
+    assert "pick, the skill that adds it, needs 'approach_of(?approach, peg)'" in d.message
+    assert d.message.endswith("which no world fact states and no skill adds")
+    # a precondition no skill adds at all is named with that reason directly
+    lone = tmp_path / "lone.sk"
+    lone.write_text(
+        "type T\npredicate ready(x: T)\npredicate done(x: T)\n"
+        "skill finish(x: T) {\n    pre ready(x)\n    post done(x)\n}\n"
+        "world {\n    a: T\n}\ngoal done(a)\n"
+    )
+    (d,) = [d for d in check_file(str(lone)).diagnostics if d.code == "E801"]
+    assert d.message == (
+        "goal 'done(a)' is unreachable: finish, the skill that adds it, needs 'ready(a)', "
+        "which no world fact states and no skill adds"
+    )
