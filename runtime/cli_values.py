@@ -81,6 +81,16 @@ def worlds(text: str) -> int:
     return _count(text, LEARN_SETTINGS["worlds"])
 
 
+def race(text: str) -> int:
+    """The most worlds a raced evaluation gets (the learn block's `race`): a whole number >= 2."""
+    return _count(text, LEARN_SETTINGS["race"])
+
+
+def episodes(text: str) -> int:
+    """A budget in episodes (the learn block's `episodes`): a whole number >= 1."""
+    return _count(text, LEARN_SETTINGS["episodes"])
+
+
 def count(text: str) -> int:
     """How many of something (parameter sets, episodes): a whole number >= 1."""
     return _count(text, ArgSpec("int", minimum=1))

@@ -351,6 +351,19 @@ class LearnSpec(Frozen):
     optimizer: OptimizerSpec = OptimizerSpec(name="default")
     objectives: list[Objective] = []
     require_success: float | None = Field(
+    race: int | None = Field(
+        default=None,
+        ge=2,
+        description="`race N`: race every evaluation over up to N worlds (one first, then "
+        "`worlds` at a time) until the success requirement is decided; None: every evaluation "
+        "gets `worlds`",
+    )
+    episodes: int | None = Field(
+        default=None,
+        ge=1,
+        description="`episodes N`: the run's budget in episodes (the run also stops at "
+        "`evaluations`); None: `evaluations` alone",
+    )
         default=None,
         gt=0.0,
         le=1.0,

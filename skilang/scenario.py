@@ -50,6 +50,9 @@ class Budget(_Model):
     worlds: int
     episode_s: float
     seed: int
+    #: `race N` (worlds per evaluation at most) and `episodes N` (the run's episodes); None: unset
+    race: int | None = None
+    episodes: int | None = None
 
 
 class Scenario(_Model):
@@ -102,6 +105,8 @@ def build_scenario(task: TaskModel, plan: Plan) -> Scenario:
         worlds=settings.worlds,
         episode_s=settings.episode_s,
         seed=settings.seed,
+        race=settings.race,
+        episodes=settings.episodes,
     )
     return Scenario(
         task_name=task.name,

@@ -317,6 +317,20 @@ LEARN_SETTINGS: dict[str, ArgSpec] = {
         doc="episode length (s)",
     ),
     "seed": ArgSpec("int", _DEFAULTS.seed, minimum=0, maximum=MAX_SEED, doc="seed of the run"),
+    "race": ArgSpec(
+        "int",
+        _DEFAULTS.race,
+        minimum=2,
+        maximum=MAX_COUNT,
+        doc="race each evaluation over up to N worlds until the success requirement is decided",
+    ),
+    "episodes": ArgSpec(
+        "int",
+        _DEFAULTS.episodes,
+        minimum=1,
+        maximum=MAX_COUNT,
+        doc="the run's budget in episodes",
+    ),
 }
 
 

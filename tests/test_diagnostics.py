@@ -125,6 +125,7 @@ CASES: dict[str, str] = {
     "E724": LEARN % "    require touchdown <= @@30 %",
     "E801": WORLD.replace("goal inserted(peg, box)", "goal @@approach_of(home, box)") % "",
     "W101": WORLD.replace(
+    "E725": LEARN % "    race @@4",
         "world {",
         "predicate rested(a: Arm)\nskill @@rest(a: Arm) {\n"
         "    pre hand_empty(a)\n    post rested(a)\n}\nworld {",

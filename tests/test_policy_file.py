@@ -32,7 +32,7 @@ from skilang.runtime.learning.policy_file import (
     task_hash,
     write_policy,
 )
-from skilang.runtime.learning.validation_file import wilson_interval
+from skilang.runtime.learning.wilson import wilson_interval
 
 KEYS = {
     "format", "version", "task", "task_file", "task_hash", "run", "evaluation", "rank",

@@ -16,12 +16,8 @@ from hypothesis import strategies as st
 
 from skilang.runtime.learning.records import RunSettings
 from skilang.runtime.learning.validation import SEED_OFFSET, derived_seed, validate
-from skilang.runtime.learning.validation_file import (
-    ValidateError,
-    chosen,
-    front_validations,
-    wilson_interval,
-)
+from skilang.runtime.learning.validation_file import ValidateError, chosen, front_validations
+from skilang.runtime.learning.wilson import wilson_interval
 
 #: The learning records a validation must leave byte for byte as they were.
 RECORDS = (

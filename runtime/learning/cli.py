@@ -33,6 +33,19 @@ def register_learn(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--workers",
         type=values.workers,
+    p.add_argument(
+        "--race",
+        type=values.race,
+        metavar="N",
+        help="race every evaluation over up to N worlds (one, then W at a time) until the "
+        "success requirement is decided (docs/learning.md#racing)",
+    )
+    p.add_argument(
+        "--episodes",
+        type=values.episodes,
+        metavar="E",
+        help="episode budget (total): the run stops at it or at --evaluations, the first",
+    )
         metavar="K",
         help=f"parallel evaluations, 1 to {MAX_WORKERS} (default: the cores)",
     )
@@ -115,6 +128,8 @@ def _cmd_learn(args: argparse.Namespace) -> int:
             workers=args.workers,
             seed=args.seed,
             optimizer=args.optimizer,
+            race=args.race,
+            episodes=args.episodes,
             options=args.options,
             episode_s=args.episode,
             executor=args.executor,

@@ -1,11 +1,12 @@
 """One evaluation: the same parameters in W randomised worlds, each an episode in simulation.
 
 Worlds are drawn from the task's randomize block with the run's seed: evaluation k uses world
-indices k*W ... k*W + W-1 (fresh worlds every evaluation, reproducible from the seed) and the
-known start configurations (the unknown ones are kept for `skilang evaluate`). An episode that
-raises is recorded as an "error" world, a randomised world the robot cannot start from (joint
-limits, collision) as an "invalid" one, never lost; an evaluation with no usable world has NaN
-objectives and its error text.
+indices k*M ... k*M + M-1, M the most worlds one evaluation can get (W, or a race's N: fresh
+worlds every evaluation, reproducible from the seed), and the known start configurations (the
+unknown ones are kept for `skilang evaluate`). An episode that raises is recorded as an
+"error" world, a randomised world the robot cannot start from (joint limits, collision) as an
+"invalid" one, never lost; an evaluation with no usable world has NaN objectives and its error
+text.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ class Problem:
     worlds: int
     horizon_s: float
     starts: StartSet = "known"
+    #: the most worlds one evaluation can get (a race's N); None: `worlds`
+    max_worlds: int | None = None
 
     @property
     def objective_names(self) -> list[str]:
@@ -43,16 +46,24 @@ class Problem:
 
     def world_index(self, request: Request, w: int) -> int:
         """The seeded world index of world `w` of `request` (fresh worlds every evaluation)."""
-        return request.id * self.worlds + w
+        return request.id * (self.max_worlds or self.worlds) + w
+
+    def world_numbers(self, request: Request) -> range:
+        """The worlds `w` that `request` runs: its `first` and `count`, all W by default."""
+        count = self.worlds if request.count is None else request.count
+        return range(request.first, request.first + count)
 
 
 @dataclass(frozen=True)
 class Request:
-    """Evaluation `id` of `params`; `start` fixes the start configuration of its worlds."""
+    """Evaluation `id` of `params`; `start` fixes the start configuration of its worlds.
+    `first` and `count`: which of its worlds to run (a race's next stage), all W by default."""
 
     id: int
     params: Params
     start: str | None = None
+    first: int = 0
+    count: int | None = None
 
 
 #: World statuses without objective values: a world the robot could not start from, an
@@ -101,21 +112,43 @@ class Evaluation:
     def success_rate(self) -> float:
         return self.successes / len(self.worlds) if self.worlds else 0.0
 
-    def violation(self, required: float | None) -> float | None:
+    def violation(self, required: Requirement | float | None) -> float | None:
         """How far the success rate falls short of `required` (a fraction; <= 0: met), None
         without a requirement. A failed evaluation (no usable world) never meets one."""
         if required is None:
             return None
-        return 1.0 if self.error else required - self.success_rate
+        rate = required_rate(required)
+        assert rate is not None
+        return 1.0 if self.error else rate - self.success_rate
 
-    def feasible(self, required: float | None) -> bool:
-        """Whether the evaluation meets the run's success requirement (always, without one)."""
+    def feasible(self, required: Requirement | float | None) -> bool:
+        """Whether the evaluation meets the run's success requirement (always, without one):
+        its success rate, and under a race its worlds too (it ran all N: `Requirement`)."""
         violation = self.violation(required)
-        return violation is None or violation <= 0.0
+        if violation is None:
+            return True
+        raced = not isinstance(required, Requirement) or len(self.worlds) >= required.worlds
+        return violation <= 0.0 and raced
+
+
+@dataclass(frozen=True)
+class Requirement:
+    """A run's success requirement: the least success `rate` (a fraction in (0, 1]) and, for
+    a raced run (`race N`), the `worlds` an evaluation must have run to count as meeting it
+    (N: a race stops the ones that cannot meet it, or cannot enter the front, earlier);
+    1 for an unraced run, whose evaluations all run the same worlds."""
+
+    rate: float
+    worlds: int = 1
+
+
+def required_rate(required: Requirement | float | None) -> float | None:
+    """The least success rate of a requirement (None: none)."""
+    return required.rate if isinstance(required, Requirement) else required
 
 
 def run_world(problem: Problem, request: Request, w: int) -> WorldOutcome:
-    """World `w` (0 <= w < W) of evaluation `request.id`: one episode, never raising."""
+    """World `w` (0 <= w < M) of evaluation `request.id`: one episode, never raising."""
     t0 = time.perf_counter()
     rates = Rates()
     index = problem.world_index(request, w)
@@ -175,6 +208,7 @@ def combine(problem: Problem, request: Request, outcomes: list[WorldOutcome]) ->
 
 
 def evaluate(problem: Problem, request: Request) -> Evaluation:
-    """Runs `request.params` in the problem's W worlds for evaluation `request.id`, in turn."""
-    outcomes = [run_world(problem, request, w) for w in range(problem.worlds)]
+    """Runs `request.params` in its worlds (`Problem.world_numbers`) for evaluation
+    `request.id`, in turn."""
+    outcomes = [run_world(problem, request, w) for w in problem.world_numbers(request)]
     return combine(problem, request, outcomes)

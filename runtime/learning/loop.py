@@ -30,17 +30,25 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from pydantic import ValidationError
 
 from skilang.compiler import OUTPUT_FILES, CompileResult, compile_file, write_outputs
 from skilang.fileio import error_text
 from skilang.frontend import task_hash
 from skilang.plugins import PluginError
-from skilang.runtime.learning.evaluation import Evaluation, Problem, Request, WorldOutcome
+from skilang.runtime.learning.evaluation import (
+    Evaluation,
+    Problem,
+    Request,
+    WorldOutcome,
+    combine,
+)
 from skilang.runtime.learning.executor import Executor, make_executor
 from skilang.runtime.learning.optimizers import make_optimizer, resolve
 from skilang.runtime.learning.optimizers.base import Optimizer, Suggestion
 from skilang.runtime.learning.plots import write_plots
+from skilang.runtime.learning.race import Race
 from skilang.runtime.learning.records import (
     EVALUATIONS,
     LOCK,
@@ -216,6 +224,8 @@ def learn(
     resume: Path | None = None,
     evaluations: int | None = None,
     worlds: int | None = None,
+    race: int | None = None,
+    episodes: int | None = None,
     workers: int | None = None,
     seed: int | None = None,
     optimizer: str | None = None,
@@ -229,10 +239,12 @@ def learn(
     """Runs (or resumes) a learning run; returns its directory, evaluations and summary.
 
     Values not given come from the task's learn block (a resumed run: from its run.json;
-    `evaluations` may raise a resumed run's budget). `options` override the optimiser's; each
-    must be one the back end takes. `executor` "local" (default) or "ray" with the cluster's
-    `address` (runtime/learning/executor.py); a resumed run keeps its own unless told
-    otherwise.
+    `evaluations` and `episodes` may raise a resumed run's budget). `race` N races every
+    evaluation over up to N worlds (runtime/learning/race.py); `episodes` is a budget in
+    episodes: the run stops at whichever of it and `evaluations` comes first. `options`
+    override the optimiser's; each must be one the back end takes. `executor` "local"
+    (default) or "ray" with the cluster's `address` (runtime/learning/executor.py); a resumed
+    run keeps its own unless told otherwise.
 
     Nothing is written before the input is accepted: a resumed folder must hold a readable
     run.json before its lock is taken, and a new run that stops before its run.json is
@@ -253,8 +265,15 @@ def learn(
             lock = RunLock.acquire(run_path)
             settings = RunDirectory.read_settings(run_path)  # again: it must not move under us
             attempt = _Attempt(run_path, new=False)
+            if race is not None and race != settings.race:
+                raise LearnError(
+                    f"--resume continues the run as it was raced ({settings.race or 'not raced'}"
+                    "): drop --race"
+                )
             if evaluations is not None:
                 settings.evaluations = evaluations
+            if episodes is not None:
+                settings.episodes = episodes
             if executor is not None and executor != settings.executor:
                 settings.executor, settings.address = executor, None
             if address is not None:
@@ -284,11 +303,14 @@ def learn(
                     executor=executor or "local",
                     address=address,
                     require_success=getattr(spec, "require_success", None),
+                    race=budget.race if race is None else race,
+                    episodes=budget.episodes if episodes is None else episodes,
                     limits=list(spec.limits),
                     task_hash=task_hash(compiled.check),
                 )
             except ValidationError as exc:
                 raise LearnError(settings_error("the run's settings", exc)) from exc
+            _check_race(settings)
             run_path = Path(out) if out is not None else default_run_dir(spec.task_name)
             if _holds_run(run_path):  # a run: its lock may be taken, to say that it is busy
                 lock = RunLock.acquire(run_path)
@@ -321,6 +343,22 @@ def learn(
             undone.clean_up()
 
 
+def _check_race(settings: RunSettings) -> None:
+    """A race needs a success requirement to decide and more worlds than `worlds`."""
+    if settings.race is None:
+        return
+    if settings.require_success is None:
+        raise LearnError(
+            f"--race {settings.race}: a race decides a success requirement, and the task has "
+            "none (`require success >= 90 %` in its learn block)"
+        )
+    if settings.race <= settings.worlds:
+        raise LearnError(
+            f"--race {settings.race}: must be above the worlds per evaluation "
+            f"({settings.worlds}): a race starts with one world and adds that many at a time"
+        )
+
+
 def _start(
     compiled: CompileResult,
     settings: RunSettings,
@@ -339,7 +377,7 @@ def _start(
     scenario: Scenario = compiled.scenario
     space = SearchSpace(scenario.parameters)
     names = [o.name for o in scenario.objectives]
-    run = RunDirectory(run_path, space, names, settings.require_success)
+    run = RunDirectory(run_path, space, names, settings.requirement)
     problem = Problem(
         task=compiled.task,
         tree=compiled.tree,
@@ -347,6 +385,7 @@ def _start(
         seed=settings.seed,
         worlds=settings.worlds,
         horizon_s=settings.episode_s,
+        max_worlds=settings.race,
     )
     previous, torn = run.inspect()
     if len(previous) < settings.recorded:
@@ -431,6 +470,13 @@ class _Loop:
         self.resumed = len(self.evaluations)
         self.next_id = max((ev.id for ev in self.evaluations), default=-1) + 1
         self._warned: set[str] = set()
+        required = settings.require_success
+        self.race = (
+            None
+            if settings.race is None or required is None
+            else Race(required, settings.race, settings.worlds)
+        )
+        self.episodes = sum(len(ev.worlds) for ev in self.evaluations)  # recorded so far
         with self._optimizer_step("observe"):
             for ev in self.evaluations:  # the optimiser learns what was done before, in id order
                 self.opt.observe(ev.params, self._losses(ev), self._violation(ev))
@@ -443,7 +489,7 @@ class _Loop:
         return ev.violation(self.settings.require_success)
 
     def _front(self) -> Front:
-        return front_of(self.evaluations, self.objectives, required=self.settings.require_success)
+        return front_of(self.evaluations, self.objectives, required=self.settings.requirement)
 
     @contextlib.contextmanager
     def _optimizer_step(self, what: str) -> Iterator[None]:
@@ -460,14 +506,21 @@ class _Loop:
 
     def run(self) -> LearnResult:
         """Evaluations until the budget, deterministically (see the module's docstring):
-        at most K = the executor's workers in flight; the oldest is always the next told."""
+        at most K = the executor's workers in flight; the oldest is always the next told. A
+        raced evaluation gets its next stage when it is the oldest, so that what its race
+        reads (its worlds, the evaluations before it) is the same whoever finished first."""
         budget = self.settings.evaluations
         window = max(1, self.executor.workers)
+        first = None if self.race is None else self.race.first  # worlds of a first stage
         inflight: dict[int, tuple[Future[Evaluation], Suggestion, float]] = {}
         sim_wall = 0.0
         try:
             while len(self.evaluations) < budget:
-                while len(inflight) < window and len(self.evaluations) + len(inflight) < budget:
+                while (
+                    len(inflight) < window
+                    and len(self.evaluations) + len(inflight) < budget
+                    and self._episodes_left(len(inflight)) >= (first or self.settings.worlds)
+                ):
                     t0 = time.perf_counter()
                     with self._optimizer_step("ask"):
                         suggestions = self.opt.ask(1)
@@ -475,14 +528,16 @@ class _Loop:
                     self.optimizer_s += asked
                     if not suggestions:  # it waits for results (HyperMapper's batches)
                         break
-                    request = Request(self.next_id, suggestions[0].params)
+                    request = Request(self.next_id, suggestions[0].params, count=first)
                     inflight[request.id] = (self.executor.submit(request), suggestions[0], asked)
                     self.next_id += 1
                 if not inflight:
+                    if self._episodes_left(0) < (first or self.settings.worlds):
+                        break  # the episode budget is spent
                     raise LearnError(f"the {self.opt.name} optimiser suggested nothing")
                 eid = min(inflight)
                 future, suggestion, asked = inflight.pop(eid)
-                ev = self._result(future, eid, suggestion)
+                ev = self._raced(self._result(future, eid, suggestion), suggestion, len(inflight))
                 sim_wall += ev.wall_s
                 t0 = time.perf_counter()
                 failed: Exception | None = None
@@ -503,6 +558,35 @@ class _Loop:
             self.executor.shutdown()
             self.opt.close()
         return self._finish(sim_wall)
+
+    def _episodes_left(self, inflight: int) -> int:
+        """Episodes the budget still allows beyond those recorded and the first stages of the
+        `inflight` evaluations (unbounded without an episode budget)."""
+        if self.settings.episodes is None:
+            return sys.maxsize
+        per = self.settings.worlds if self.race is None else self.race.first
+        return self.settings.episodes - self.episodes - inflight * per
+
+    def _raced(self, ev: Evaluation, suggestion: Suggestion, inflight: int) -> Evaluation:
+        """`ev` with the further stages of its race (runtime/learning/race.py), as many as
+        it earns and the episode budget allows; `ev` itself when the run is not raced."""
+        if self.race is None:
+            return ev
+        front = self._front()
+        losses = np.array([losses_of(e, self.objectives) for e in front.evaluations])
+        while not ev.error:
+            more = min(
+                self.race.more(ev, self._losses(ev), losses.reshape(-1, len(self.objectives))),
+                self._episodes_left(inflight) - len(ev.worlds),
+            )
+            if more <= 0:
+                break
+            request = Request(ev.id, suggestion.params, first=len(ev.worlds), count=more)
+            stage = self._result(self.executor.submit(request), ev.id, suggestion)
+            if stage.error and stage.worlds[0].index < 0:  # its worker died: stop here
+                break
+            ev = combine(self.problem, request, ev.worlds + stage.worlds)
+        return ev
 
     def _result(
         self,
@@ -539,6 +623,7 @@ class _Loop:
                 f"make room, then continue with --resume {self.run_dir.path}"
             ) from exc
         self.evaluations.append(ev)
+        self.episodes += len(ev.worlds)
 
     def _report(self, ev: Evaluation) -> None:
         front = self._front()

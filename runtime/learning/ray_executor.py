@@ -194,24 +194,25 @@ class RayExecutor:
         self._keys = itertools.count()
 
     def submit(self, request: Request) -> Future[Evaluation]:
-        n = self.problem.worlds
-        refs = [self._task.remote(self._problem, request, w) for w in range(n)]
+        numbers = self.problem.world_numbers(request)
+        n = len(numbers)
+        refs = [self._task.remote(self._problem, request, w) for w in numbers]
         with self._lock:
             key = next(self._keys)  # request ids repeat in `skilang evaluate`
             self._inflight[key] = refs
         outcomes: list[WorldOutcome | None] = [None] * n
         result: Future[Evaluation] = Future()
 
-        def collect(w: int) -> Callable[[Future[Any]], None]:
+        def collect(k: int) -> Callable[[Future[Any]], None]:
             def done(world: Future[Any]) -> None:
                 try:
                     outcome, text = world.result()
                 except Exception as exc:  # lost even after Ray's retries
-                    index = self.problem.world_index(request, w)
+                    index = self.problem.world_index(request, numbers[k])
                     message = f"lost: {type(exc).__name__}: {exc}".splitlines()[0]
                     outcome, text = WorldOutcome(index, "error", False, {}, 0.0, message), ""
                 with self._lock:
-                    outcomes[w] = outcome
+                    outcomes[k] = outcome
                     if text:
                         self._append_log(text)
                     worlds = [o for o in outcomes if o is not None]
@@ -223,8 +224,8 @@ class RayExecutor:
 
             return done
 
-        for w, ref in enumerate(refs):
-            ref.future().add_done_callback(collect(w))
+        for k, ref in enumerate(refs):
+            ref.future().add_done_callback(collect(k))
         return result
 
     def _append_log(self, text: str) -> None:

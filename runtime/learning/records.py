@@ -56,7 +56,12 @@ from skilang import fileio
 from skilang.diagnostics import shortened
 from skilang.jsonio import JSONInputError, kind_of, loads_bounded, read_json_bounded
 from skilang.model import Limit
-from skilang.runtime.learning.evaluation import Evaluation, WorldOutcome
+from skilang.runtime.learning.evaluation import (
+    Evaluation,
+    Requirement,
+    WorldOutcome,
+    required_rate,
+)
 from skilang.runtime.learning.executor import EXECUTORS
 from skilang.runtime.learning.optimizers import BACKENDS, OptimizerError, check_options, resolve
 from skilang.runtime.learning.space import Params, SearchSpace
@@ -115,6 +120,10 @@ class RunSettings(BaseModel):
     recorded: Annotated[StrictInt, Field(ge=0)] = 0
     # the learn block's `require success >= X` (a fraction) the run was started with
     require_success: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] | None = None
+    # `race N` and `episodes N` the run started with (learn block or command line; older
+    # runs: neither): N worlds per evaluation at most, and the run's budget in episodes
+    race: Annotated[StrictInt, Field(ge=2, le=MAX_COUNT)] | None = None
+    episodes: Annotated[StrictInt, Field(ge=1, le=MAX_COUNT)] | None = None
     # the learn block's limits (`require touchdown <= 30 N`, bounds in SI) the run started
     # with: an episode over one failed (older runs: none recorded)
     limits: list[Limit] = []
@@ -151,6 +160,13 @@ class RunSettings(BaseModel):
 
     def to_json(self) -> str:
         return self.model_dump_json(indent=2)
+
+    @property
+    def requirement(self) -> Requirement | None:
+        """The success requirement evaluations are judged by: the rate, and a raced run's N."""
+        if self.require_success is None:
+            return None
+        return Requirement(self.require_success, self.race or 1)
 
 
 def stored_task_file(task_file: str | Path, run_dir: Path) -> str:
@@ -300,10 +316,11 @@ class RunDirectory:
         path: Path,
         space: SearchSpace,
         objectives: list[str],
-        required: float | None = None,
+        required: Requirement | float | None = None,
     ) -> None:
-        """`required`: the run's success requirement (a fraction), or None; the `feasible`
-        column is 1 or 0 against it, empty without one."""
+        """`required`: the run's success requirement (a fraction, or a raced run's
+        `Requirement`: RunSettings.requirement), or None; the `feasible` column is 1 or 0
+        against it, empty without one."""
         self.path = Path(path)
         self.space = space
         self.objectives = objectives
@@ -598,7 +615,9 @@ class RunDirectory:
         )
         if feasible and int(feasible) != ev.feasible(self.required):
             raise bad(
-                "feasible", f"does not match the success rate and the requirement {self.required:g}"
+                "feasible",
+                "does not match the success rate and the requirement "
+                f"{required_rate(self.required):g}",
             )
         return ev, number_of("optimizer_s", low=0.0)
 

@@ -18,8 +18,9 @@ import numpy as np
 
 from skilang.fileio import atomic_write
 from skilang.model import Objective
-from skilang.runtime.learning.evaluation import Evaluation
+from skilang.runtime.learning.evaluation import Evaluation, Requirement, required_rate
 from skilang.runtime.learning.pareto import hypervolume, pareto_indices, reference_point
+from skilang.runtime.learning.wilson import wilson_interval
 
 
 def losses_of(ev: Evaluation, objectives: list[Objective]) -> list[float]:
@@ -46,13 +47,14 @@ CLOSEST = 5
 class Front:
     """The Pareto set of a run's feasible evaluations (all of them without a requirement),
     sorted by the first objective; its hypervolume against `reference` (losses). `required`:
-    the run's success requirement (a fraction) or None; `feasible`: how many evaluations met
-    it; `closest`: when none did, the evaluations nearest to it (highest success rate first)."""
+    the run's success requirement (a fraction, or a raced run's `Requirement`) or None;
+    `feasible`: how many evaluations met it; `closest`: when none did, the evaluations nearest
+    to it (highest success rate first)."""
 
     evaluations: list[Evaluation]
     reference: np.ndarray
     hypervolume: float
-    required: float | None = None
+    required: Requirement | float | None = None
     feasible: int = 0
     closest: list[Evaluation] = field(default_factory=list)
 
@@ -61,7 +63,7 @@ def front_of(
     evaluations: list[Evaluation],
     objectives: list[Objective],
     reference: np.ndarray | None = None,
-    required: float | None = None,
+    required: Requirement | float | None = None,
 ) -> Front:
     """The front of the evaluations that meet `required` (a success fraction; None: all).
     The default reference comes from every evaluation's losses, feasible or not, so that it
@@ -83,7 +85,7 @@ def hypervolume_curve(
     evaluations: list[Evaluation],
     objectives: list[Objective],
     reference: np.ndarray,
-    required: float | None = None,
+    required: Requirement | float | None = None,
 ) -> list[float]:
     """Hypervolume of the front of the first k evaluations, k = 1..n (in id order); with a
     success requirement, of the feasible ones among them (the feasible hypervolume)."""
@@ -106,6 +108,13 @@ def hypervolume_curve(
             hv = hypervolume(front, reference)
         out.append(hv)
     return out
+
+
+def success_record(ev: Evaluation) -> dict[str, Any]:
+    """An evaluation's successes, worlds and the 95 % Wilson interval of its success rate."""
+    n = len(ev.worlds)
+    interval = list(wilson_interval(ev.successes, n)) if n else [0.0, 1.0]
+    return {"successes": ev.successes, "worlds": n, "interval": interval}
 
 
 def _clean(x: float) -> float | None:
@@ -163,12 +172,11 @@ def summary_dict(
                 "params": e.params,
                 "objectives": {n: _clean(v) for n, v in e.objectives.items()},
                 "success_rate": e.success_rate,
+                **success_record(e),
             }
             for k, e in enumerate(front.evaluations)
         ],
-        "requirement": None
-        if front.required is None
-        else {"success_at_least": front.required, "feasible_evaluations": front.feasible},
+        "requirement": _requirement(front),
         "closest": [
             {"id": e.id, "params": e.params, "success_rate": e.success_rate} for e in front.closest
         ],
@@ -178,6 +186,16 @@ def summary_dict(
         "the worst loss observed plus 10 % of the observed range",
         "timing": timing,
     }
+
+
+def _requirement(front: Front) -> dict[str, Any] | None:
+    rate = required_rate(front.required)
+    if rate is None:
+        return None
+    out: dict[str, Any] = {"success_at_least": rate, "feasible_evaluations": front.feasible}
+    if isinstance(front.required, Requirement) and front.required.worlds > 1:
+        out["raced_worlds"] = front.required.worlds
+    return out
 
 
 def write_summary(path: Path, summary: dict[str, Any]) -> None:

@@ -24,6 +24,7 @@ class SummaryError(ValueError):
 
 
 Finite = Annotated[float, Field(allow_inf_nan=False, strict=True)]
+Fraction = Annotated[float, Field(ge=0.0, le=1.0, strict=True)]
 
 
 class _Objective(BaseModel):
@@ -37,11 +38,17 @@ class _Solution(BaseModel):
     params: dict[StrictStr, StrictInt | Finite | StrictStr]
     objectives: dict[StrictStr, Finite | None]
     success_rate: Annotated[float, Field(ge=0.0, le=1.0, strict=True)]
+    # successes of worlds and the rate's 95 % Wilson interval (older summaries: none)
+    successes: Annotated[StrictInt, Field(ge=0)] | None = None
+    worlds: Annotated[StrictInt, Field(ge=0)] | None = None
+    interval: tuple[Fraction, Fraction] | None = None
 
 
 class _Requirement(BaseModel):
     success_at_least: Annotated[float, Field(gt=0.0, le=1.0, strict=True)]
     feasible_evaluations: Annotated[StrictInt, Field(ge=0)]
+    # a raced run's N: the worlds an evaluation ran to meet the requirement
+    raced_worlds: Annotated[StrictInt, Field(ge=2)] | None = None
 
 
 class _Closest(BaseModel):

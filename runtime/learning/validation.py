@@ -35,14 +35,8 @@ from skilang.runtime.learning.parameter_sets import policy_sets
 from skilang.runtime.learning.policy_file import changed_task
 from skilang.runtime.learning.records import RunDirectory, RunDirectoryError, RunSettings
 from skilang.runtime.learning.summary_file import SummaryError, read_summary
-from skilang.runtime.learning.validation_file import (
-    FORMAT,
-    Z95,
-    ValidateError,
-    chosen,
-    path_of,
-    wilson_interval,
-)
+from skilang.runtime.learning.validation_file import FORMAT, ValidateError, chosen, path_of
+from skilang.runtime.learning.wilson import Z95, wilson_interval
 from skilang.runtime.runner import RunError
 from skilang.runtime.world import StartSet
 

@@ -1,7 +1,7 @@
 """The validation files of a run, `validation-<starts>.json` (what `skilang validate` writes:
-validation.py), read and written: their format, the Wilson score interval of their rates, the
-pick rule (`chosen`), and how they bear on a run's front today (`front_validations`: matched
-by evaluation id, so a front that grew since keeps them).
+validation.py), read and written: their format, the pick rule (`chosen`), and how they bear on
+a run's front today (`front_validations`: matched by evaluation id, so a front that grew since
+keeps them). Their intervals are runtime/learning/wilson.py's.
 """
 
 from __future__ import annotations
@@ -16,8 +16,6 @@ from skilang.fileio import atomic_write
 from skilang.jsonio import JSONInputError, read_json_bounded
 from skilang.runtime.world import StartSet
 
-#: The 97.5 % quantile of the standard normal: the z of a two-sided 95 % interval.
-Z95 = 1.959963984540054
 #: What `validation-<starts>.json` holds; raised when its layout changes.
 FORMAT = 1
 _MAX_BYTES = 64 << 20
@@ -26,28 +24,6 @@ _MAX_BYTES = 64 << 20
 class ValidateError(ValueError):
     """A run that cannot be validated (or a validation file that cannot be read): one line
     naming the file and what to do."""
-
-
-def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion (`successes` of `n` trials), with
-    the normal quantile `z` (95 %: Z95):
-
-        centre = (p + z^2 / 2n) / (1 + z^2 / n)
-        half   = z / (1 + z^2 / n) * sqrt(p (1 - p) / n + z^2 / 4n^2)
-
-    with p = successes / n. Unlike the normal (Wald) interval it stays inside [0, 1] and does
-    not collapse to a point at 0 or n successes, which is where a robot skill's rates sit."""
-    if n <= 0 or not 0 <= successes <= n:
-        raise ValueError(f"need 0 <= successes <= n and n >= 1, got {successes} of {n}")
-    p = successes / n
-    z2 = z * z
-    denominator = 1.0 + z2 / n
-    centre = (p + z2 / (2 * n)) / denominator
-    half = z / denominator * math.sqrt(p * (1.0 - p) / n + z2 / (4 * n * n))
-    # exact at the ends: 0 successes has lower bound 0, n successes upper bound 1
-    low = 0.0 if successes == 0 else max(0.0, centre - half)
-    high = 1.0 if successes == n else min(1.0, centre + half)
-    return low, high
 
 
 def path_of(folder: Path, starts: StartSet) -> Path:

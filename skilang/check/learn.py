@@ -203,12 +203,50 @@ def check_learn(
         worlds=int(settings.get("worlds", defaults.worlds)),
         episode_s=float(settings.get("episode", defaults.episode_s)),
         seed=int(settings.get("seed", defaults.seed)),
+        race=_race(scope, blocks, settings, "success" in required),
+        episodes=int(settings["episodes"]) if "episodes" in settings else None,
         optimizer=optimizer,
         objectives=objectives,
         require_success=_rate(required.get("success")),
         limits=limits,
     )
     return learning, skills
+
+
+def _race(
+    scope: Scope,
+    blocks: list[tuple[ast.LearnBlock, str]],
+    settings: dict[str, float | str],
+    required: bool,
+) -> int | None:
+    """`race N`: up to N worlds per evaluation, more than `worlds`, deciding a success
+    requirement (E725 otherwise)."""
+    if "race" not in settings:
+        return None
+    race = int(settings["race"])
+    worlds = int(settings.get("worlds", LearnSpec().worlds))
+    file, where = next(
+        (f, s.value.span) for b, f in blocks for s in b.settings if s.key.text == "race"
+    )
+    if not required:
+        scope.bag.error(
+            "E725",
+            "`race` decides a success requirement, and the learn block has none",
+            file,
+            where,
+            "add `require success >= 90 %` (or the rate you need), or remove `race`",
+        )
+        return None
+    if race <= worlds:
+        scope.bag.error(
+            "E725",
+            f"`race {race}` must be above `worlds` ({worlds}): a race starts with one world "
+            "and adds `worlds` at a time up to its N",
+            file,
+            where,
+        )
+        return None
+    return race
 
 
 def _rate(entry: tuple[str, ast.Requirement, float | Limit | None] | None) -> float | None:

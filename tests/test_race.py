@@ -1,0 +1,139 @@
+"""Racing evaluations over worlds (runtime/learning/race.py) and budgets in episodes: the
+race's decisions on small cases, then the real loop on the peg task with short budgets."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from skilang.runtime.learning.evaluation import Evaluation, Requirement, WorldOutcome
+from skilang.runtime.learning.race import Race, dominated
+
+ROOT = Path(__file__).resolve().parent.parent
+PEG = str(ROOT / "tasks" / "peg_in_hole.sk")
+
+
+def _ev(outcomes: str, error: str = "") -> Evaluation:
+    """An evaluation whose worlds succeeded (`s`) or failed (`f`), in order."""
+    worlds = [
+        WorldOutcome(i, "success" if c == "s" else "timeout", c == "s", {}, 1.0)
+        for i, c in enumerate(outcomes)
+    ]
+    return Evaluation(0, {}, {"a": 1.0}, worlds, 1.0, 1.0, error)
+
+
+NONE = np.empty((0, 2))
+RACE = Race(rate=0.9, most=10, stage=3)
+
+
+@pytest.mark.parametrize(
+    ("worlds", "more"),
+    [
+        ("s", 3),  # one success: on to W more
+        ("f", 0),  # one failure in the first world: a 90 % race is over
+        ("ssss", 3),
+        ("ssf", 0),  # 2 of 3: the Wilson interval's upper end is 86 %
+        ("ssff", 0),  # at most 8 of 10 now
+        ("sssssss", 3),
+        ("sssssssf", 2),  # 9 of 10 still possible; the last stage is cut at N
+        ("ssssssssss", 0),  # all N run
+    ],
+)
+def test_a_race_goes_on_while_the_requirement_is_open(worlds: str, more: int) -> None:
+    assert RACE.more(_ev(worlds), [0.0, 0.0], NONE) == more
+
+
+def test_a_race_at_a_lower_rate_tolerates_failures() -> None:
+    race = Race(rate=0.7, most=10, stage=3)
+    assert race.more(_ev("ssf"), [0.0, 0.0], NONE) == 3
+    assert race.more(_ev("ssff"), [0.0, 0.0], NONE) == 3  # Wilson [28, 72] %
+    assert race.more(_ev("sssfff"), [0.0, 0.0], NONE) == 0  # Wilson [31, 69] %
+    assert race.more(_ev("ssssfff"), [0.0, 0.0], NONE) == 3  # 7 of 10 needs the 3 left
+    assert race.more(_ev("ssssffff"), [0.0, 0.0], NONE) == 0  # 6 of 10 at most
+
+
+def test_a_race_stops_what_could_not_enter_the_front() -> None:
+    front = np.array([[-2.0, 1.0], [0.0, -1.0]])
+    assert RACE.more(_ev("s"), [-1.0, 2.0], front) == 0  # beaten by the first member
+    assert RACE.more(_ev("s"), [-3.0, 2.0], front) == 3  # the best first objective
+    assert RACE.more(_ev("s"), None, front) == 0  # no usable world: nothing to race
+    assert RACE.more(_ev("s", error="boom"), [-3.0, 2.0], front) == 0
+    assert dominated(np.array([np.nan, 0.0]), front) and not dominated(np.array([0.0]), NONE)
+
+
+def test_only_an_evaluation_that_ran_all_n_worlds_meets_a_raced_requirement() -> None:
+    raced = Requirement(0.9, 10)
+    assert not _ev("sssssssss").feasible(raced)  # 9 of 9, one world short of N
+    assert _ev("ssssssssss").feasible(raced) and _ev("sssssssssf").feasible(raced)
+    assert not _ev("ssssssssff").feasible(raced)
+    assert _ev("sss").feasible(0.9) and _ev("sss").feasible(Requirement(0.9))  # not raced
+    assert _ev("sss").violation(raced) == pytest.approx(-0.1)  # what the optimiser is told
+
+
+def _rows(run: Path) -> list[dict[str, str]]:
+    with (run / "evaluations.csv").open(newline="") as f:
+        return [
+            {k: v for k, v in r.items() if k not in ("wall_s", "optimizer_s")}
+            for r in csv.DictReader(f)
+        ]
+
+
+@pytest.mark.slow
+def test_a_raced_run_spends_its_episode_budget_where_it_decides(tmp_path: Path) -> None:
+    """The peg task raced to 7 worlds over a budget of 24 episodes: no evaluation gets more
+    than N, the budget is never exceeded, a failure in a first world ends its race, only a
+    7-world evaluation can be feasible, and run.json and summary.json say how it was run."""
+    import json
+
+    from skilang.runtime.learning.loop import learn
+
+    out = tmp_path / "run"
+    result = learn(
+        PEG, out=out, evaluations=1000, worlds=3, race=7, episodes=24, workers=1,
+        optimizer="random", seed=4, episode_s=9.0,
+    )  # fmt: skip
+    worlds = [len(ev.worlds) for ev in result.evaluations]
+    assert sum(worlds) <= 24 and max(worlds) <= 7 and len(worlds) > 24 // 7
+    for ev in result.evaluations:
+        if ev.worlds[0].status != "success" and len(ev.worlds) < 24:
+            assert len(ev.worlds) == 1  # a failed first world ends the race
+        assert ev.feasible(Requirement(0.9, 7)) == (len(ev.worlds) == 7 and ev.success_rate >= 0.9)
+    settings = json.loads((out / "run.json").read_text())
+    assert (settings["race"], settings["episodes"]) == (7, 24)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["requirement"]["raced_worlds"] == 7
+    for item in summary["front"]:
+        assert item["worlds"] == 7 and 0.0 <= item["interval"][0] <= item["interval"][1] <= 1.0
+    # world indices are each evaluation's own: id * N + w
+    for ev in result.evaluations:
+        assert [w.index for w in ev.worlds] == [ev.id * 7 + w for w in range(len(ev.worlds))]
+
+
+@pytest.mark.slow
+def test_a_raced_run_is_the_same_with_one_or_two_workers_and_when_resumed(tmp_path: Path) -> None:
+    from skilang.runtime.learning.loop import learn
+
+    common = dict(worlds=2, race=5, optimizer="random", seed=2, episode_s=9.0)
+    learn(PEG, out=tmp_path / "one", evaluations=6, workers=1, **common)  # type: ignore[arg-type]
+    learn(PEG, out=tmp_path / "two", evaluations=6, workers=2, **common)  # type: ignore[arg-type]
+    learn(PEG, out=tmp_path / "cut", evaluations=3, workers=2, **common)  # type: ignore[arg-type]
+    learn(resume=tmp_path / "cut", evaluations=6)
+    assert _rows(tmp_path / "one") == _rows(tmp_path / "two") == _rows(tmp_path / "cut")
+    assert any(int(r["worlds"]) > 1 for r in _rows(tmp_path / "one"))  # something raced
+
+
+def test_a_race_needs_a_requirement_and_more_worlds_than_w(tmp_path: Path) -> None:
+    from skilang.runtime.learning.loop import LearnError, learn
+
+    with pytest.raises(
+        LearnError, match=r"--race 3: must be above the worlds per evaluation \(3\)"
+    ):
+        learn(PEG, out=tmp_path / "a", worlds=3, race=3)
+    text = Path(PEG).read_text().replace("    require success >= 90 %\n", "")
+    (tmp_path / "free.sk").write_text(text)
+    with pytest.raises(LearnError, match="a race decides a success requirement"):
+        learn(str(tmp_path / "free.sk"), out=tmp_path / "b", worlds=3, race=9)
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
