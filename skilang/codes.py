@@ -73,6 +73,7 @@ CODES: dict[str, str] = {
     "E623": "two objects overlapping at the start",
     "E624": "an object too wide for the hole or slot the task puts it in",
     "E625": "a hole deeper than its object is high",
+    "E626": "a pose a plan step may target beyond the robot's reach (tool down, joint limits)",
     # learning
     "E701": "unknown reward term",
     "E702": "unknown or bad reward term argument",
@@ -99,4 +100,5 @@ CODES: dict[str, str] = {
     "W105": "the time limit cut the search after a plan was found (the plan may vary)",
     "W106": "a randomisation can draw a world the checks of the start refuse (E620-E625)",
     "W107": "limits without a success requirement: the learner is not kept to them",
+    "W110": "a randomisation can put a pose a plan step may target beyond the robot's reach",
 }

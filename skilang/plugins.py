@@ -1,8 +1,8 @@
 """Plug-in families: one model for everything another installed package may add.
 
-A *family* is a kind of plug-in (skill implementations, object builders, object shapes, tools,
-robot models and their fixed volumes, optimiser back ends, planners, reward terms, command-line
-commands). Each is a `PluginFamily`
+A *family* is a kind of plug-in (skill implementations, object builders, object shapes, tools
+and their tool points, robot models with their fixed volumes and their reach, optimiser back
+ends, planners, reward terms, command-line commands). Each is a `PluginFamily`
 declared once, in the catalogue at the end of this module, with
 
 - its entry-point group (`skilang.tools`, ...): a distribution adds a plug-in with an entry
@@ -47,6 +47,7 @@ from typing import TYPE_CHECKING, Any, Generic, TypeVar, overload
 if TYPE_CHECKING:
     from importlib.metadata import EntryPoint
 
+    from skilang.kinematics import Reach, ToolPoint
     from skilang.shapes import FixedVolume, Shape
 
 T = TypeVar("T")
@@ -397,6 +398,18 @@ def _are_volumes(name: str, obj: object) -> str | None:
     return volumes_problem(name, obj)
 
 
+def _is_reach(name: str, obj: object) -> str | None:
+    from skilang.kinematics import reach_problem  # light: data classes, numpy only when solving
+
+    return reach_problem(name, obj)
+
+
+def _is_tool_point(name: str, obj: object) -> str | None:
+    from skilang.kinematics import tool_point_problem
+
+    return tool_point_problem(name, obj)
+
+
 def _all(*checks: Check) -> Check:
     def check(name: str, obj: object) -> str | None:
         return next((r for c in checks if (r := c(name, obj)) is not None), None)
@@ -446,6 +459,24 @@ ROBOT_VOLUME_PLUGINS: PluginFamily[tuple[FixedVolume, ...]] = PluginFamily(
     "a robot's fixed volumes (a tuple of skilang.shapes.FixedVolume)",
     check=_are_volumes,
 )
+#: How far each robot model reaches (skilang/kinematics.py): robot model name (as in
+#: `skilang.robots`) -> a `skilang.kinematics.Reach`, a callable answering how far tool-point
+#: positions are out of reach, the tool down, within the joint limits, from start
+#: configurations (E626, W110); a robot without an entry is not checked for reach.
+ROBOT_REACH_PLUGINS: PluginFamily[Reach] = PluginFamily(
+    "skilang.robot_reach",
+    "robot reach",
+    "a robot's reach (a callable; skilang.kinematics.SerialChain for a chain of joints)",
+    check=_is_reach,
+)
+#: Where each tool's point is (skilang/kinematics.py): tool name (as in `skilang.tools`) -> a
+#: `skilang.kinematics.ToolPoint`; an arm whose tool has no entry is not checked for reach.
+TOOL_POINT_PLUGINS: PluginFamily[ToolPoint] = PluginFamily(
+    "skilang.tool_points",
+    "tool point",
+    "a tool's point (a skilang.kinematics.ToolPoint)",
+    check=_is_tool_point,
+)
 #: Optimiser back ends (runtime/learning/optimizers): `spec` (its options, a TermSpec) and
 #: `create(...)`. The default is the back end benchmarks/optimizer_bench.py chose
 #: (docs/learning.md); `default` in a task means it.
@@ -491,6 +522,8 @@ FAMILIES: dict[str, PluginFamily[Any]] = {
         TOOL_PLUGINS,
         ROBOT_PLUGINS,
         ROBOT_VOLUME_PLUGINS,
+        ROBOT_REACH_PLUGINS,
+        TOOL_POINT_PLUGINS,
         OPTIMIZER_PLUGINS,
         PLANNER_PLUGINS,
         REWARD_PLUGINS,

@@ -111,6 +111,7 @@ CASES: dict[str, str] = {
     % "    q: PushObject { pose (0.3, 0.3, 0) m }\n    r: PushObject { pose @@(0.32, 0.3, 0) m }",
     "E624": WORLD.replace(BOX, BOX + ", hole_radius 4 mm").replace("goal ins", "goal @@ins") % "",
     "E625": WORLD.replace(BOX, BOX + ", hole_depth @@200 mm") % "",
+    "E626": WORLD % "    @@far: Pose { position (0.95, 0, 0.3) m }\n    approach_of(far, box)",
     "E701": LEARN % "    objective o maximize { @@no_such_term }",
     "E702": LEARN % "    objective o maximize { ee_distance_to_goal { @@colour 3 } }",
     "E703": LEARN % "    optimizer @@simulated_annealing",
@@ -136,6 +137,8 @@ CASES: dict[str, str] = {
     "W107": LEARN % "    @@require touchdown <= 30 N",
     "W106": WORLD.replace("goal", "randomize {\n    box.pose.z += @@uniform(-0.5, 0) m\n}\ngoal")
     % "",
+    "W110": WORLD.replace("goal", "randomize {\n    box.pose.x += uniform(0, 0.4) m\n}\ngoal")
+    % "    @@above: Pose { relative_to box, offset (0, 0, 0.1) m }\n    approach_of(above, box)",
 }
 
 

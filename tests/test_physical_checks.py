@@ -112,7 +112,9 @@ def test_a_box_inside_the_robot_s_base_is_e622(tmp_path: Path) -> None:
     # link 1 turns about its own axis: it fills the same space in every configuration
     found = check(tmp_path, box="(0.05, 0, 0.3) m")
     assert [d.code for d in found] == ["E622"] and "link1" in found[0].message
-    assert check(tmp_path, box="(0.2, 0, 0.1) m") == []  # 40 mm beside the base
+    # 40 mm beside the base: no overlap; its approach pose, 0.2 m from the base axis and 0.2 m
+    # high, is 226 mm out of the arm's reach with the tool down (skilang/check/reach.py)
+    assert located(check(tmp_path, box="(0.2, 0, 0.1) m")) == [("E626", 8, 5)]
 
 
 def test_a_10_mm_peg_for_a_7_5_mm_hole_is_e624_at_the_goal(tmp_path: Path) -> None:
@@ -274,9 +276,10 @@ def test_a_subtype_gets_the_checks_of_its_builder_s_type(tmp_path: Path) -> None
 
 def test_an_object_without_a_builder_is_no_solid(tmp_path: Path) -> None:
     """A location under the floor and inside the base is a point, not a solid: only its
-    distance from the robot is checked."""
+    distance from the robot and whether the arm reaches it are checked."""
     used = "\n    approach_of(spot, box)"
-    assert check(tmp_path, world="    spot: Pose { position (0, 0, -0.1) m }" + used) == []
+    spot = check(tmp_path, world="    spot: Pose { position (0, 0, -0.1) m }" + used)
+    assert located(spot) == [("E626", 9, 5)]
     far = check(tmp_path, world="    spot: Pose { position (0, 30, 0) m }" + used)
     assert located(far) == [("E621", 9, 27)]
 
@@ -422,7 +425,8 @@ def test_the_robot_s_fixed_volumes_are_its_declared_data(tmp_path: Path) -> None
     assert d.code == "E622" and "iiwa14's base" in d.message
     lenient: PluginFamily[object] = PluginFamily(ROBOT_VOLUME_PLUGINS.group, "volumes", "any")
     with ROBOT_VOLUME_PLUGINS.registered_as("iiwa14", ()):
-        assert check(tmp_path, box=inside) == []  # none declared: nothing fixed to check
+        # none declared: nothing fixed to check (the pose above the box is out of reach)
+        assert [d.code for d in check(tmp_path, box=inside)] == ["E626"]
     with lenient.registered_as("iiwa14", "not volumes"):
         found = check(tmp_path, box=inside)
     assert located(found) == [("E313", 3, 25)]

@@ -21,6 +21,7 @@ import pytest
 from helpers import ROOT
 
 from skilang import plugins
+from skilang.kinematics import ToolPoint
 from skilang.plugins import (
     FAMILIES,
     ConflictingPlugins,
@@ -415,8 +416,8 @@ def test_every_family_has_one_declaration_and_skilang_registers_its_own() -> Non
 
     assert set(FAMILIES) == {
         "skilang.skills", "skilang.objects", "skilang.shapes", "skilang.tools", "skilang.robots",
-        "skilang.robot_volumes", "skilang.optimizers", "skilang.planners", "skilang.rewards",
-        "skilang.commands",
+        "skilang.robot_volumes", "skilang.robot_reach", "skilang.tool_points",
+        "skilang.optimizers", "skilang.planners", "skilang.rewards", "skilang.commands",
     }  # fmt: skip
     own = {ep.group for ep in importlib.metadata.distribution("skilang").entry_points}
     assert set(FAMILIES) <= own
@@ -488,6 +489,8 @@ def _valid_plugin(group: str, name: str) -> object:
         return Cylinder("radius", 0.01, "length", 0.1)
     if group == "skilang.robot_volumes":
         return (FixedVolume("base", 0.1, 0.0, 0.2),)
+    if group == "skilang.tool_points":
+        return ToolPoint(0.1)
     return Thing()
 
 
@@ -501,6 +504,10 @@ def _valid_plugin(group: str, name: str) -> object:
         ("skilang.shapes", "flat_box", "its `default` is (0.1, 0.1), not a size"),
         ("skilang.robot_volumes", "not_a_class", "not a tuple of skilang.shapes.FixedVolume"),
         ("skilang.robot_volumes", "upside_down", "the z range of 'base' is [0.2, 0.1]"),
+        ("skilang.robot_reach", "not_a_class", "is not callable"),
+        ("skilang.robot_reach", "no_joints", "it has no joints"),
+        ("skilang.tool_points", "not_a_class", "not a skilang.kinematics.ToolPoint"),
+        ("skilang.tool_points", "negative_tool", "its lengths are negative"),
         ("skilang.optimizers", "no_spec", "its `spec` is None"),
         ("skilang.optimizers", "wrong_spec", "its `spec` is named 'other', not 'bad'"),
         ("skilang.planners", "no_solve", "it has no `prepare`, `solve`"),
@@ -517,6 +524,9 @@ def test_a_plugin_that_is_not_what_its_family_needs_is_an_error_naming_it(
         "not_a_class = 42\n\n"
         "flat_box = Box('size', (0.1, 0.1), 'top')\n"
         "upside_down = (FixedVolume('base', 0.1, 0.2, 0.1),)\n\n"
+        "from skilang.kinematics import SerialChain, ToolPoint\n"
+        "no_joints = SerialChain('arm', (), (0.0, 0.0, 0.0), 0.0, ((),))\n"
+        "negative_tool = ToolPoint(-0.1)\n\n"
         "def no_spec(*args):\n    pass\n\n"
         "def wrong_spec(*args):\n    pass\n\n"
         "wrong_spec.spec = TermSpec('other', '')\n"

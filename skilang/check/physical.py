@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from skilang import ast
 from skilang.check.geometry import FLOOR_Z, PENETRATION, UNCLIPPED_SIGMAS, WORKSPACE_RADIUS
 from skilang.check.randomize import nominal_component
+from skilang.check.reach import check_reach
 from skilang.check.scope import Scope
 from skilang.check.world import POSITION_PROPERTIES, RELATIVE_TO
 from skilang.model import (
@@ -707,9 +708,11 @@ def check_physical(
     fluents: set[str],
 ) -> None:
     """Reports (E620-E625, W106) what the world at the start cannot be, or what its
-    randomisation can draw that it cannot be. See the module docstring."""
+    randomisation can draw that it cannot be, then, in a world that passes them, the poses the
+    arm cannot reach (E626, W110; skilang/check/reach.py). See the module docstring."""
     if not root.worlds:
         return
+    errors, warned = _errors(scope), _randomised(scope)
     ctx = _Context(
         scope, {}, {}, frozenset(OBJECT_PLUGINS.names()), frozenset(SHAPE_PLUGINS.names())
     )
@@ -728,8 +731,10 @@ def check_physical(
     placed = _place_all(ctx, located_at, root.path)
     broken = scope.broken_objects  # a value in error: already reported, not checked further
     _check_workspace(ctx, {n: at for n, at in placed.items() if n not in broken})
-    if not shaped:
-        return  # no solids, no holes
+    if not shaped:  # no solids, no holes
+        if _errors(scope) == errors:
+            check_reach(ctx, root, randomization, placed, _randomised(scope) == warned)
+        return
     carried = _carried(ctx, fact_nodes)
     solids: list[Solid] = []
     for name, o in world.items():
@@ -765,6 +770,17 @@ def check_physical(
         if found is not None and found[1] is not None and o.name not in broken:
             _check_hole_depth(ctx, o, found[1])
     _check_fits(ctx, root, fluents, placed)
+    if _errors(scope) == errors:  # a world these checks refuse may not hold its poses
+        check_reach(ctx, root, randomization, placed, _randomised(scope) == warned)
+
+
+def _errors(scope: Scope) -> int:
+    return sum(d.severity == "error" for d in scope.bag.items)
+
+
+def _randomised(scope: Scope) -> int:
+    """How many randomised worlds the checks have warned about (W106)."""
+    return sum(d.code == "W106" for d in scope.bag.items)
 
 
 def _report_shape_errors(ctx: _Context, objects: list[WorldObject]) -> None:
