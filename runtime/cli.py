@@ -54,6 +54,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "the task's randomize block to declare unknown ones)",
     )
     cli_values.add_episode_option(r)
+    r.add_argument(
+        "--require",
+        type=cli_values.rate,
+        default=None,
+        metavar="P",
+        help="exit 1 when fewer than P of the worlds succeed: a percentage (90%%) or a fraction "
+        "(0.9), as `require success >= P` in a learn block",
+    )
     r.add_argument("--json", action="store_true", help="one JSON document on stdout")
     r.add_argument(
         "--start",
@@ -160,6 +168,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return 1
     if report is None:
         return 1
+    worlds, successes = len(report["worlds"]), report["successes"]
+    met = None if args.require is None else report["success_rate"] >= args.require
+    if args.require is not None:
+        # the same test as learning's `require success >= P` (the share of the worlds run)
+        report["requirement"] = {"success_at_least": args.require, "met": met}
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -168,11 +181,25 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 f"  world {w['index']:>3}  {w['status']:<8} {w['duration_s']:6.2f} s  "
                 f"start {w['start'] or '-':<7} {w['summary']}"
             )
-        print(
-            f"success rate: {report['success_rate'] * 100:.0f} % "
-            f"({report['successes']}/{len(report['worlds'])})"
-        )
+        print(f"success rate: {report['success_rate'] * 100:.0f} % ({successes}/{worlds})")
     if all(w["status"] in ("invalid", "error") for w in report["worlds"]):
         print("error: no world could be run (see each world's message)", file=sys.stderr)
         return 1
+    if met is False:
+        print(
+            f"error: {_worlds_succeeded(successes, worlds)} "
+            f"({report['success_rate'] * 100:.4g} %), below the required "
+            f"{args.require * 100:.4g} % (--require)",
+            file=sys.stderr,
+        )
+        return 1
+    if successes == 0 and not args.json:
+        # said in words: a 0 % under the world rows is easy to miss; without --require it is
+        # a result, not a failed command (exit 0)
+        print(f"{_worlds_succeeded(0, worlds)}: see each world's message", file=sys.stderr)
     return 0
+
+
+def _worlds_succeeded(successes: int, worlds: int) -> str:
+    """`0 of 5 worlds succeeded`, `1 of 1 world succeeded`."""
+    return f"{successes} of {worlds} world{'s' if worlds != 1 else ''} succeeded"

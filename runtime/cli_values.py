@@ -215,6 +215,28 @@ def policy(text: str) -> str:
     return text
 
 
+def rate(text: str) -> float:
+    """A least success rate, as a learn block's `require success >= ...` takes it: a
+    percentage (`90 %`, `90%`) in (0, 100] or a fraction in (0, 1] (`0.9`); returns the
+    fraction. A number above 1 without `%` is refused with the `%` that would make it one
+    (never read as a percentage silently)."""
+    stripped = text.strip()
+    percent = stripped.endswith("%")
+    number = stripped[:-1].strip() if percent else stripped
+    if not _FLOAT.fullmatch(number):
+        raise argparse.ArgumentTypeError(
+            f"expected a percentage (90%) or a fraction (0.9), got {_shown(text)}"
+        )
+    value = float(number)
+    fraction = value / 100.0 if percent else value
+    if not (math.isfinite(fraction) and 0.0 < fraction <= 1.0):
+        hint = f" (a percentage takes %: {number}%)" if not percent and 1 < value <= 100 else ""
+        raise argparse.ArgumentTypeError(
+            f"must be in (0, 100] % or a fraction in (0, 1], got {_shown(text)}{hint}"
+        )
+    return fraction
+
+
 def ranks(text: str) -> list[int]:
     """`K[,K...]`: front solutions by rank (whole numbers >= 0, each once), in the given order."""
     out: list[int] = []
@@ -282,5 +304,6 @@ TYPES: dict[str, Callable[[str], Any]] = {
     "run_dir": run_dir,
     "policy": policy,
     "ranks": ranks,
+    "rate": rate,
     "optimizer_options": optimizer_options,
 }

@@ -9,6 +9,7 @@ import argparse
 import json
 import math
 import os
+import re
 from pathlib import Path
 
 import pytest
@@ -37,7 +38,10 @@ NUMBERS = st.one_of(
 
 
 @settings(max_examples=300, deadline=None)
-@given(NUMBERS, st.sampled_from(["seed", "evaluations", "worlds", "count", "workers", "episode"]))
+@given(
+    st.one_of(NUMBERS, NUMBERS.map(lambda t: t + "%"), NUMBERS.map(lambda t: t + " %")),
+    st.sampled_from(["seed", "evaluations", "worlds", "count", "workers", "episode", "rate"]),
+)
 def test_number_types_return_a_value_in_range_or_refuse(text: str, kind: str) -> None:
     parse = values.TYPES[kind]
     try:
@@ -45,7 +49,9 @@ def test_number_types_return_a_value_in_range_or_refuse(text: str, kind: str) ->
     except argparse.ArgumentTypeError as exc:
         assert str(exc) and "\n" not in str(exc)
         return
-    if kind == "episode":
+    if kind == "rate":  # a fraction, however it was written
+        assert isinstance(value, float) and 0 < value <= 1
+    elif kind == "episode":
         assert isinstance(value, float) and math.isfinite(value)
         assert 0 < value <= MAX_EPISODE_S
     else:
@@ -72,6 +78,24 @@ def test_other_types_return_or_refuse(text: str, kind: str) -> None:
 def test_the_issue_values_are_refused(kind: str, text: str) -> None:
     with pytest.raises(argparse.ArgumentTypeError):
         values.TYPES[kind](text)
+
+
+def test_a_required_rate_is_a_percentage_or_a_fraction() -> None:
+    # `run --require` reads P as `require success >= P` does
+    assert values.rate("90%") == values.rate("90 %") == values.rate(" 0.9 ") == 0.9
+    assert values.rate("100%") == values.rate("1") == 1.0
+    for text, reason in [
+        ("90", "a percentage takes %: 90%"),
+        ("0", "(0, 100] %"),
+        ("120%", "(0, 100] %"),
+        ("-5%", "(0, 100] %"),
+        ("nan%", "expected"),
+        ("%", "expected"),
+        ("0.9 N", "expected"),
+        ("1e309%", "(0, 100]"),
+    ]:
+        with pytest.raises(argparse.ArgumentTypeError, match=re.escape(reason)):
+            values.rate(text)  # fmt: skip
 
 
 def test_bounds_come_from_the_learn_settings() -> None:

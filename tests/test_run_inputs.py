@@ -5,6 +5,7 @@ Real compiler, real MuJoCo scenes; the few episodes run are a fraction of a seco
 from __future__ import annotations
 
 import io
+import json
 import os
 import re
 import subprocess
@@ -248,6 +249,10 @@ def test_unknown_starts_on_a_task_without_them_is_refused(tmp_path: Path) -> Non
         ("--seed", "-1"),
         ("--seed", "1" + "0" * 40),
         ("--policy", "nowhere"),
+        ("--require", "90"),  # a percentage takes %
+        ("--require", "120%"),
+        ("--require", "0"),
+        ("--require", "most"),
     ],
 )
 def test_bad_command_line_values_are_usage_errors(option: str, value: str) -> None:
@@ -265,6 +270,35 @@ def test_unknown_starts_on_the_command_line(tmp_path: Path) -> None:
     _no_traceback(r)
     assert r.returncode == 1
     assert r.stderr.strip().splitlines()[-1].startswith("error: --starts unknown:")
+
+
+# ---- a required success rate, a run where nothing succeeds -----------------------------
+
+
+@pytest.mark.slow
+def test_require_fails_a_run_below_it_and_a_run_without_success_says_so() -> None:
+    short = ("run", "tasks/peg_in_hole.sk", "--worlds", "2", "--episode", "1")  # never inserts
+    r = skilang(*short, timeout=120)
+    _no_traceback(r)
+    assert r.returncode == 0, r.stderr  # a measurement: no requirement, no failed command
+    assert "success rate: 0 % (0/2)" in r.stdout
+    assert r.stderr.strip().splitlines()[-1] == "0 of 2 worlds succeeded: see each world's message"
+    r = skilang(*short, "--require", "50%", timeout=120)
+    assert r.returncode == 1
+    assert r.stderr.strip().splitlines()[-1] == (
+        "error: 0 of 2 worlds succeeded (0 %), below the required 50 % (--require)"
+    )
+    r = skilang(*short, "--require", "0.5", "--json", timeout=120)
+    assert r.returncode == 1 and "below the required 50 %" in r.stderr
+    assert json.loads(r.stdout)["requirement"] == {"success_at_least": 0.5, "met": False}
+    # the hand-picked spiral search inserts (docs/runtime.md, Measurements): met, exit 0
+    hand_picked = ("--set", "peg_insertion.force=-3N", "--set", "peg_insertion.radius=12mm",
+                   "--set", "peg_insertion.path_velocity=0.03")  # fmt: skip
+    r = skilang("run", "tasks/peg_in_hole.sk", "--seed", "1", *hand_picked, "--require", "100%",
+                "--json", timeout=120)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert report["successes"] == 1 and report["requirement"]["met"] is True
 
 
 # ---- start configurations --------------------------------------------------------------
