@@ -110,6 +110,16 @@ def test_optimizer_bench(tmp_path: Path) -> None:
     assert "peg_in_hole" in out
 
 
+def test_budget_bench(tmp_path: Path) -> None:
+    command = (
+        "benchmarks/budget_bench.py --tasks peg_in_hole --seeds 0 --evaluations 2 --worlds 2 "
+        "--race 3 --validate 2 --episode 2 --optimizer random --workers 1"
+    )
+    _bench(f"{command} --out", tmp_path)
+    out = _bench(f"{command} --report --out", tmp_path)
+    assert "peg_in_hole" in out and "raced" in out
+
+
 def test_controller_bench() -> None:
     out = _bench("-m skilang.runtime.control.bench --scale 0.1")
     assert "us" in out or "µs" in out
