@@ -87,8 +87,8 @@ CODES: dict[str, str] = {
     "E722": "a quantity required twice",
     "E723": "a rate required with an operator other than `>=`, a limit other than `<=`",
     "E724": "a limit that is not positive or is written with `%`",
-    # planning
     "E725": "`race` without a success requirement, or not above `worlds`",
+    # planning
     "E801": "goal predicate unreachable: no skill adds it and the world facts do not hold it",
     "E802": "goal unsolvable: the planner proved no plan exists from the world facts",
     "E803": "planner failed or timed out",

@@ -348,9 +348,6 @@ class LearnSpec(Frozen):
     worlds: int = 1
     episode_s: float = 10.0
     seed: int = 0
-    optimizer: OptimizerSpec = OptimizerSpec(name="default")
-    objectives: list[Objective] = []
-    require_success: float | None = Field(
     race: int | None = Field(
         default=None,
         ge=2,
@@ -364,6 +361,9 @@ class LearnSpec(Frozen):
         description="`episodes N`: the run's budget in episodes (the run also stops at "
         "`evaluations`); None: `evaluations` alone",
     )
+    optimizer: OptimizerSpec = OptimizerSpec(name="default")
+    objectives: list[Objective] = []
+    require_success: float | None = Field(
         default=None,
         gt=0.0,
         le=1.0,

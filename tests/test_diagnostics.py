@@ -124,9 +124,9 @@ CASES: dict[str, str] = {
     "E722": LEARN % "    require success >= 90 %\n    @@require success >= 0.8",
     "E723": LEARN % "    require success @@> 90 %",
     "E724": LEARN % "    require touchdown <= @@30 %",
+    "E725": LEARN % "    race @@4",
     "E801": WORLD.replace("goal inserted(peg, box)", "goal @@approach_of(home, box)") % "",
     "W101": WORLD.replace(
-    "E725": LEARN % "    race @@4",
         "world {",
         "predicate rested(a: Arm)\nskill @@rest(a: Arm) {\n"
         "    pre hand_empty(a)\n    post rested(a)\n}\nworld {",

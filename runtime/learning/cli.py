@@ -31,9 +31,6 @@ def register_learn(sub: argparse._SubParsersAction) -> None:
         "--worlds", type=values.worlds, metavar="W", help="randomised worlds per evaluation"
     )
     p.add_argument(
-        "--workers",
-        type=values.workers,
-    p.add_argument(
         "--race",
         type=values.race,
         metavar="N",
@@ -46,6 +43,9 @@ def register_learn(sub: argparse._SubParsersAction) -> None:
         metavar="E",
         help="episode budget (total): the run stops at it or at --evaluations, the first",
     )
+    p.add_argument(
+        "--workers",
+        type=values.workers,
         metavar="K",
         help=f"parallel evaluations, 1 to {MAX_WORKERS} (default: the cores)",
     )
@@ -125,11 +125,11 @@ def _cmd_learn(args: argparse.Namespace) -> int:
             resume=args.resume,
             evaluations=args.evaluations,
             worlds=args.worlds,
+            race=args.race,
+            episodes=args.episodes,
             workers=args.workers,
             seed=args.seed,
             optimizer=args.optimizer,
-            race=args.race,
-            episodes=args.episodes,
             options=args.options,
             episode_s=args.episode,
             executor=args.executor,
