@@ -359,15 +359,24 @@ def _cmd_compile(args: argparse.Namespace) -> int:
         print(f"  {s.index:>2}. {s.text()}")
     params = result.scenario.parameters
     if params:
+        from skilang.units import display_unit, from_si, shown_value
+
         print(f"learnable parameters ({len(params)}):")
         for p in params:
+            # in the unit the task wrote the range in (mm in, mm out), as pareto shows them
+            unit = display_unit(p.unit, p.declared_unit)
             rng = (
-                f"[{p.low:g}, {p.high:g}] {p.unit}"
-                if p.low is not None
+                f"[{from_si(p.low, unit):g}, {from_si(p.high, unit):g}]"
+                + ("" if unit == "1" else f" {unit}")
+                if p.low is not None and p.high is not None
                 else "{" + ", ".join(p.choices) + "}"
             )
-            default = f"{p.default:g}" if isinstance(p.default, float) else p.default
-            print(f"  {p.name:<32} {p.type:<6} {rng:<22} default {default} {p.unit}")
+            default = (
+                "-"
+                if p.default is None
+                else shown_value(p.default, p.unit, p.type, p.declared_unit)
+            )
+            print(f"  {p.name:<32} {p.type:<6} {rng:<22} default {default}")
     else:
         print("no learnable parameters")
     if result.scenario.require_success is not None:

@@ -183,12 +183,15 @@ Prior = Annotated[NormalPrior | UniformPrior | CategoricalPrior, Field(discrimin
 
 
 class ParameterDomain(Frozen):
-    """A parameter's type and values, SI `unit`: a real or integer range, or a set of choices."""
+    """A parameter's type and values, SI `unit`: a real or integer range, or a set of choices.
+    `declared_unit`: the unit the task wrote its range (or value) in (`mm` for `in [0, 70]
+    mm`), in which its values are shown (skilang.units.shown_value); None where it wrote none."""
 
     type: Literal["real", "int", "choice"]
     low: float | None = None
     high: float | None = None
     unit: str = "1"
+    declared_unit: str | None = None
     default: int | float | str | None = None
     choices: list[str] = []
     prior: Prior | None = None

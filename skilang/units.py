@@ -142,3 +142,45 @@ def dim_name(dim: Dim) -> str:
 
 def si_unit(dim: Dim) -> str:
     return SI_UNIT.get(dim) or dim_name(dim)
+
+
+#: The unit a value of an SI unit is shown in when its task wrote no unit for it: 0.012 m
+#: and 0.5236 rad read badly.
+READABLE: dict[str, str] = {"m": "mm", "m/s": "mm/s", "rad": "deg", "rad/s": "deg/s"}
+
+
+def display_unit(unit: str, declared: str | None = None) -> str:
+    """The unit values of SI `unit` are shown in: `declared` (the one the task wrote, `mm`)
+    where it is a unit of the same dimension, else a readable one (READABLE), else `unit`."""
+    if declared:
+        try:
+            if parse_unit(declared).dim == si_dim(unit):
+                return declared
+        except UnitError:
+            pass  # a unit this version cannot read: shown in the SI one instead
+    return READABLE.get(unit, unit)
+
+
+def from_si(value: float, unit: str) -> float:
+    """`value` in SI units expressed in `unit` ("1": unchanged)."""
+    return value if unit == "1" else value / parse_unit(unit).scale
+
+
+def shown_value(
+    value: int | float | str,
+    unit: str,
+    type_: str = "real",
+    declared: str | None = None,
+    digits: int = 6,
+) -> str:
+    """`value` (in SI `unit`) as a person reads it, in the unit the task declared where it did
+    (`display_unit`): `12 mm`, `-3.5 N`, `45 deg`, `3`; `digits` significant digits. The one
+    formatter of parameter values (`skilang compile`, `pareto`, the closest list, policy files'
+    `shown`)."""
+    if isinstance(value, str) or type_ == "choice":
+        return str(value)
+    if type_ == "int":
+        return str(value) if unit == "1" else f"{value} {unit}"
+    shown = display_unit(unit, declared)
+    number = f"{from_si(float(value), shown):.{digits}g}"
+    return number if shown == "1" else f"{number} {shown}"

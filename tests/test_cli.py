@@ -59,6 +59,11 @@ def test_compile_writes_outputs(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     assert "go_to_linear(arm, home, above_box)" in r.stdout
     assert "peg_insertion.force" in r.stdout
+    # in the units the skill declares its ranges in (mm in, mm out), not SI
+    (radius,) = [line for line in r.stdout.splitlines() if "peg_insertion.radius" in line]
+    assert "[0, 70] mm" in radius and radius.endswith("default 0 mm")
+    (force,) = [line for line in r.stdout.splitlines() if "peg_insertion.force" in line]
+    assert "[-10, 0] N" in force and force.endswith("default -5 N")
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(
         ["domain.pddl", "problem.pddl", "plan.txt", "bt.xml", "bt.txt", "scenario.json"]

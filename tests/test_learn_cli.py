@@ -98,6 +98,26 @@ def test_a_required_rate_is_a_percentage_or_a_fraction() -> None:
             values.rate(text)  # fmt: skip
 
 
+def test_values_are_shown_in_the_unit_the_task_declared() -> None:
+    from skilang.frontend import check_file
+    from skilang.units import shown_value
+
+    task = check_file(TASK).task
+    assert task is not None
+    skill = task.skill("peg_insertion")
+    assert skill is not None
+    radius, force, speed = (skill.parameter(n) for n in ("radius", "force", "path_velocity"))
+    assert radius is not None and force is not None and speed is not None
+    assert (radius.unit, radius.declared_unit) == ("m", "mm")  # `in [0, 70] mm`
+    assert shown_value(0.028248, radius.unit, "real", radius.declared_unit, 4) == "28.25 mm"
+    assert shown_value(-5.6523, force.unit, "real", force.declared_unit, 4) == "-5.652 N"
+    assert speed.declared_unit == "m/s"  # `in [0, 0.3] m/s`: m/s out too, not mm/s
+    assert shown_value(0.07373, speed.unit, "real", speed.declared_unit, 4) == "0.07373 m/s"
+    # without a declared unit (or a wrong one), the readable unit of the dimension
+    assert shown_value(0.012, "m", "real", None) == "12 mm"
+    assert shown_value(0.012, "m", "real", "N") == "12 mm"
+
+
 def test_bounds_come_from_the_learn_settings() -> None:
     from skilang.runtime.episode import Rates
 
@@ -216,6 +236,32 @@ def test_pareto_end_to_end(tmp_path: Path) -> None:
     assert "s.c=u" in r.stdout  # a choice parameter is printed, not formatted as a number
     r = skilang("pareto", str(tmp_path / "nope"))
     assert r.returncode == 2 and "no such directory" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.slow
+def test_pareto_and_the_closest_list_show_the_task_s_units(tmp_path: Path) -> None:
+    params = {"peg_insertion.force": -5.652372, "peg_insertion.radius": 0.0282481,
+              "peg_insertion.path_velocity": 0.0737263}  # fmt: skip
+    item = {"rank": 0, "id": 3, "params": params, "success_rate": 1.0, "objectives": {"o": 1.0}}
+    summary = {**_summary([item]), "settings": {"task_file": str(Path(TASK).resolve())}}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    r = skilang("pareto", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    shown = "peg_insertion.force=-5.652 N, peg_insertion.radius=28.25 mm, "
+    shown += "peg_insertion.path_velocity=0.07373 m/s"
+    assert shown in r.stdout
+    # nothing feasible: the closest list is shown the same way
+    closest = {"id": 3, "params": params, "success_rate": 0.5}
+    requirement = {"success_at_least": 0.9, "feasible_evaluations": 0}
+    summary = {**summary, "front": [], "requirement": requirement, "closest": [closest]}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    r = skilang("pareto", str(tmp_path))
+    assert r.returncode == 0 and "the closest:" in r.stdout and shown in r.stdout, r.stdout
+    # a task file that is gone: the summary's SI numbers, as before
+    summary["settings"] = {"task_file": str(tmp_path / "gone.sk")}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    r = skilang("pareto", str(tmp_path))
+    assert r.returncode == 0 and "peg_insertion.radius=0.02825," in r.stdout, r.stdout
 
 
 @pytest.mark.parametrize(

@@ -7,11 +7,14 @@ import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from skilang.cli import long_running
 from skilang.runtime import cli_values as values
 from skilang.schema import MAX_WORKERS, OPTIMIZERS
+
+if TYPE_CHECKING:
+    from skilang.model import ParameterDomain
 
 
 def register_learn(sub: argparse._SubParsersAction) -> None:
@@ -153,18 +156,57 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"run": str(result.path), **result.summary}, indent=2))
     elif not args.quiet:
-        _print_front(result.summary, sys.stdout)
+        _print_front(result.summary, sys.stdout, domains=_declared(result.summary))
         print(f"run directory: {result.path}")
     return 0
 
 
+def _declared(summary: dict[str, Any]) -> dict[str, ParameterDomain]:
+    """The parameters the run's task declares (`skill.param` -> its domain: SI unit, type and
+    the unit the task wrote it in), to show the run's SI values in the task's units; empty
+    when the task file is gone or no longer checks (the values are then shown as numbers)."""
+    from skilang.frontend import check_file
+
+    settings = summary.get("settings")
+    task_file = settings.get("task_file") if isinstance(settings, dict) else None
+    if not isinstance(task_file, str) or not task_file or "\0" in task_file:
+        return {}
+    try:
+        task = check_file(task_file).task
+    except (OSError, ValueError):  # a path the system refuses: shown without units
+        return {}
+    if task is None:
+        return {}
+    return {f"{s.name}.{p.name}": p for s in task.skills for p in s.parameters}
+
+
+def _parameters_text(params: dict[str, Any], domains: dict[str, ParameterDomain]) -> str:
+    """`name=value, ...`, each value in the unit its task declared (mm in, mm out)."""
+    from skilang.units import shown_value
+
+    def one(name: str, value: Any) -> str:
+        d = domains.get(name)
+        if isinstance(value, str):
+            return f"{name}={value}"
+        if d is None:
+            return f"{name}={value:.4g}"
+        return f"{name}={shown_value(value, d.unit, d.type, d.declared_unit, digits=4)}"
+
+    return ", ".join(one(k, v) for k, v in params.items())
+
+
 def _print_front(
-    summary: dict[str, Any], out: Any, validations: list[dict[str, Any]] | None = None
+    summary: dict[str, Any],
+    out: Any,
+    validations: list[dict[str, Any]] | None = None,
+    domains: dict[str, ParameterDomain] | None = None,
 ) -> None:
     """The front as text; `validations` (validation_file.front_validations) add each solution's
-    validated success rate and 95 % interval, per start set validated."""
+    validated success rate and 95 % interval, per start set validated; `domains` (`_declared`)
+    give the parameters' units."""
     from skilang.runtime.learning.validation_file import percent_interval
 
+    domains = domains or {}
     objectives = [o["name"] for o in summary["objectives"]]
     front = summary["front"]
     requirement = summary.get("requirement")
@@ -181,7 +223,7 @@ def _print_front(
         if not feasible:
             print(f"  no evaluation met {need}; the closest:", file=out)
             for item in summary.get("closest", []):
-                params = ", ".join(f"{k}={_shown(v)}" for k, v in item["params"].items())
+                params = _parameters_text(item["params"], domains)
                 print(
                     f"    eval {item['id']:<4} success {item['success_rate'] * 100:.0f} %  "
                     f"{params}",
@@ -191,9 +233,7 @@ def _print_front(
     if limits:
         print(f"  limits: {limits} (an episode over one failed)", file=out)
     for item in front:
-        params = ", ".join(
-            f"{k}={v}" if isinstance(v, str) else f"{k}={v:.4g}" for k, v in item["params"].items()
-        )
+        params = _parameters_text(item["params"], domains)
         values = ", ".join(
             f"{n}={item['objectives'][n]:.4g}" if item["objectives"][n] is not None else f"{n}=nan"
             for n in objectives
@@ -244,10 +284,6 @@ def baseline_ranges(scenario: Any, specs: list[str]) -> dict[str, tuple[float, f
     return out
 
 
-def _shown(value: Any) -> str:
-    return value if isinstance(value, str) else f"{value:.4g}"
-
-
 def _reason(exc: BaseException) -> str:
     """An error's one line: an OSError as `FILE: reason` (skilang.fileio.error_text)."""
     from skilang.fileio import error_text
@@ -278,7 +314,7 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
             )
         )
     else:
-        _print_front(summary, sys.stdout, validations)
+        _print_front(summary, sys.stdout, validations, _declared(summary))
     return 0
 
 

@@ -47,7 +47,7 @@ from skilang.fileio import atomic_write
 from skilang.frontend import task_hash
 from skilang.model import Limit
 from skilang.runtime.learning.records import read_json_file, settings_error
-from skilang.units import DIMENSIONLESS, UnitError, dim_name, parse_unit, si_dim
+from skilang.units import DIMENSIONLESS, UnitError, dim_name, parse_unit, shown_value, si_dim
 
 if TYPE_CHECKING:
     from skilang.compiler import CompileResult
@@ -57,8 +57,6 @@ if TYPE_CHECKING:
 FORMAT = "skilang-policy"
 VERSION = 1
 _MAX_BYTES = 1 << 20
-#: The unit `shown` uses for an SI unit whose values read badly in it (0.012 m, 0.5236 rad).
-_READABLE = {"m": "mm", "m/s": "mm/s", "rad": "deg", "rad/s": "deg/s"}
 #: `shown` carries 6 significant digits: it agrees with `value` within this relative tolerance.
 _SHOWN_RTOL = 1e-5
 
@@ -68,18 +66,7 @@ class PolicyError(ValueError):
 
 
 # ---- values with units ----------------------------------------------------------------------
-
-
-def shown_value(value: int | float | str, unit: str, type_: str) -> str:
-    """`value` (SI `unit`) as a person reads it: `12 mm`, `-3.5 N`, `45 deg`, `3`."""
-    if isinstance(value, str) or type_ == "choice":
-        return str(value)
-    if type_ == "int":
-        return str(value) if unit == "1" else f"{value} {unit}"
-    readable = _READABLE.get(unit, unit)
-    if readable == "1":
-        return f"{float(value):.6g}"
-    return f"{float(value) / parse_unit(readable).scale:.6g} {readable}"
+# `shown` is written by skilang.units.shown_value, the one formatter of parameter values.
 
 
 def _shown_si(shown: str) -> tuple[float, tuple[int, int, int, int]] | None:

@@ -430,6 +430,8 @@ def skill_parameter(
     prior = _prior(ctx, p, dim, unit_text, low, high, what)
     if p.kind == "int" and default is not None:
         default = round(default)
+    # the unit values are shown in (mm in, mm out): the range's, else the value's
+    written = unit_text or (p.default.unit if isinstance(p.default, ast.Number) else None)
     return SkillParameter(
         name=p.name.text,
         type=p.kind,
@@ -438,6 +440,7 @@ def skill_parameter(
         low=low,
         high=high,
         unit=si_unit(dim),
+        declared_unit=written if dim != DIMENSIONLESS else None,
         default=default,
         prior=prior,
     )
