@@ -32,6 +32,10 @@ from skilang.runtime.world import (
 from skilang.scenario import Scenario
 from skilang.units import UnitError, parse_unit, si_dim
 
+#: The compiler's warnings `skilang run` repeats: they say why the worlds will fail (the
+#: others, an unused object or a learn setting, are `skilang compile`'s to report).
+RUN_WARNINGS = frozenset({"W109"})
+
 
 class RunError(Exception):
     """A run that cannot start: a bad --set, a task that does not compile, skills without an
@@ -193,7 +197,7 @@ def run_task(
         watch.check()
     compiled: CompileResult = compile_file(path)
     for d in compiled.diagnostics:
-        if d.severity == "error" and progress is not None:
+        if (d.severity == "error" or d.code in RUN_WARNINGS) and progress is not None:
             print(render_text(d, compiled.sources), file=progress)
     if not compiled.ok:
         raise RunError("the task does not compile (see the diagnostics above)")

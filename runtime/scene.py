@@ -60,7 +60,10 @@ class Scene:
     model: mujoco.MjModel
     data: mujoco.MjData
     tool_offset: float  # m from the flange to the tool tip, along the flange z axis
-    tool: str  # the tool's entry-point name ("peg", "pusher", ...) or "none"
+    #: the tool's entry-point name as the task names it ("peg", "pusher", "none", ...; the
+    #: default one when it names none), also when the builder mounted nothing (a `peg` tool
+    #: without a held peg): messages name the tool the task chose
+    tool: str
     flange_site: int
     tool_site: int
     objects: dict[str, SceneObject] = field(default_factory=dict)
@@ -87,14 +90,12 @@ def _mount_tool(
     robot: RobotDescription,
 ) -> tuple[str, MountedTool]:
     """Mounts the arm's tool (`Arm { tool "NAME" }`, built by the entry point of that name)
-    and the `tool_tip` site; returns the tool's kind ("none" for a bare flange) and what the
-    builder mounted."""
+    and the `tool_tip` site; returns the tool's name (the task's) and what the builder
+    mounted."""
     kind = str(world.obj(arm).props.get("tool", "")) or DEFAULT_TOOL
     mounted = plugins.tool(kind)(spec.body(robot.mount_body), task, world, arm)
     if not isinstance(mounted, MountedTool):
         raise WorldError(f"the tool builder '{kind}' did not return a MountedTool")
-    if not mounted.geoms and mounted.gripper is None:
-        kind = "none"
     tip = spec.body(robot.mount_body).add_site()
     tip.name = "tool_tip"
     tip.pos = [0, 0, FLANGE_Z + mounted.length]

@@ -100,5 +100,7 @@ CODES: dict[str, str] = {
     "W105": "the time limit cut the search after a plan was found (the plan may vary)",
     "W106": "a randomisation can draw a world the checks of the start refuse (E620-E625)",
     "W107": "limits without a success requirement: the learner is not kept to them",
+    "W108": "the plan has no learnable parameter: learning has nothing to tune",
+    "W109": "an arm's `peg` tool without a `holding(arm, PEG)` fact: the flange is bare",
     "W110": "a randomisation can put a pose a plan step may target beyond the robot's reach",
 }

@@ -12,12 +12,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from skilang.ast import Span
+from skilang.ast import Module, Span
 from skilang.bt.spec import TreeSpec, build_tree
 from skilang.check import is_task
 from skilang.diagnostics import Diagnostic, DiagnosticBag, SourceCache
 from skilang.frontend import CheckResult, check_file
-from skilang.model import TaskModel
+from skilang.model import StringValue, TaskModel, WorldObject
 from skilang.pddl import PddlTask, emit_pddl, plan_to_text
 from skilang.plan import Plan
 from skilang.scenario import Scenario, build_scenario
@@ -122,6 +122,8 @@ def compile_file(
     result.tree = build_tree(task, plan)
     _warn_missing_implementations(task, plan, bag)
     result.scenario = build_scenario(task, plan)
+    _warn_nothing_to_learn(check, result.scenario, bag)
+    _warn_bare_peg_tool(check, task, plan, bag)
     result.timings["backends"] = time.perf_counter() - t3
     result.diagnostics.extend(bag.sorted())
     return result
@@ -145,6 +147,142 @@ def _warn_missing_implementations(task: TaskModel, plan: Plan, bag: DiagnosticBa
                 src.file,
                 span,
             )
+
+
+def _warn_nothing_to_learn(check: CheckResult, scenario: Scenario, bag: DiagnosticBag) -> None:
+    """W108 when the plan has nothing to learn, and the task looks meant to learn (it has a
+    learn block) or could (its planned skills have fixed parameters a `free` would open):
+    `skilang learn` refuses such a plan, so say it at compile time, with the `free` line that
+    makes one learnable. A planning-only task (no learn block, no parameters) gets nothing."""
+    if scenario.parameters:
+        return
+    task = scenario.task
+    root = check.program.root
+    learn_block = root.learn[0].span if root is not None and root.learn else None
+    if learn_block is None and not scenario.fixed:
+        return
+    span = learn_block or _goal_span(check)
+    if not scenario.fixed:
+        skills = ", ".join(dict.fromkeys(s.skill for s in scenario.plan.steps))
+        bag.warning(
+            "W108",
+            f"the plan has no learnable parameter, and its skills ({skills}) have none to free: "
+            "`skilang learn` has nothing to tune",
+            task.file,
+            span,
+        )
+        return
+    fixed = [f.name for f in scenario.fixed]
+
+    def free_line(name: str) -> str | None:
+        skill, _, parameter = name.partition(".")
+        declared = task.skill(skill)
+        domain = None if declared is None else declared.parameter(parameter)
+        if domain is None:
+            return None
+        if domain.type == "choice" or domain.low is not None:
+            return f"free {name}"  # its declared range (or choices) is what it learns in
+        return None
+
+    example = next((line for n in fixed if (line := free_line(n)) is not None), None)
+    if example is None:  # no declared range: `free` must give one
+        example = f"free {fixed[0]} in [LOW, HIGH] UNIT"
+    where = "in the learn block" if learn_block is not None else "in a learn block"
+    bag.warning(
+        "W108",
+        "the plan has no learnable parameter: `skilang learn` has nothing to tune; to learn a "
+        f"fixed parameter of a planned skill, free it {where}, e.g. `{example}` (fixed: "
+        f"{', '.join(fixed)})",
+        task.file,
+        span,
+    )
+
+
+def _tool_of(obj: WorldObject) -> str:
+    """The tool an arm carries: the one it names, else the default one (skilang/plugins.py)."""
+    from skilang.plugins import TOOL_PLUGINS
+
+    value = obj.properties.get("tool")
+    name = value.value if isinstance(value, StringValue) else None
+    return name or TOOL_PLUGINS.default or ""
+
+
+def _warn_bare_peg_tool(
+    check: CheckResult, task: TaskModel, plan: Plan, bag: DiagnosticBag
+) -> None:
+    """W109 for an arm whose tool is `peg` and which holds no peg in the world facts: the peg
+    tool is the peg of a `holding(arm, PEG)` fact, mounted rigidly on the flange
+    (runtime/tools.py), so without one the flange is bare. Warned where the task names the
+    tool, or, for the default tool, where a planned step would grasp (adds `holding(arm,
+    ...)`, which only a gripper can do): otherwise the run fails in that step with a tool
+    the task never named."""
+    root = check.program.root
+    for arm in task.objects_of_type("Arm"):
+        if _tool_of(arm) != "peg":
+            continue
+        held = [
+            f.args[1]
+            for f in task.facts
+            if f.predicate == "holding" and len(f.args) == 2 and f.args[0] == arm.name
+        ]
+        if any((o := task.object(h)) is not None and task.is_subtype(o.type, "Peg") for h in held):
+            continue
+        grasps = [
+            step
+            for step in plan.steps
+            if (skill := task.skill(step.skill)) is not None
+            and any(
+                c.predicate == "holding"
+                and not c.negated
+                and c.args
+                and step.args.get(c.args[0], c.args[0]) == arm.name
+                for c in skill.post
+            )
+        ]
+        named = _tool_span(root, arm.name)
+        if named is None and not grasps:
+            continue  # the default tool, never used to grasp: a bare flange is what it is
+        pegs = [o.name for o in task.objects_of_type("Peg")]
+        peg = pegs[0] if pegs else "PEG"
+        message = (
+            f"arm '{arm.name}' has the tool \"peg\", the peg of a `holding({arm.name}, PEG)` "
+            "world fact mounted on its flange, but no world fact says it holds a peg: its "
+            "flange is bare"
+        )
+        if grasps:
+            message += (
+                f", and step {grasps[0].index} {grasps[0].text()} cannot grasp with it; to pick "
+                f'a peg up, give the arm `tool "gripper"`; for a peg on the flange, state '
+                f"`holding({arm.name}, {peg})`"
+            )
+        else:
+            message += (
+                f"; state `holding({arm.name}, {peg})` for a peg on the flange, or write "
+                '`tool "none"` for a bare one'
+            )
+        span = named
+        if span is None:
+            src = arm.source
+            span = Span(
+                line=src.line,
+                column=src.column,
+                end_line=src.line,
+                end_column=src.column + len(arm.name),
+            )
+        bag.warning("W109", message, arm.source.file, span)
+
+
+def _tool_span(root: Module | None, arm: str) -> Span | None:
+    """Where the task file gives `arm` its tool (`tool "peg"`), or None when it names none."""
+    if root is None:
+        return None
+    for world in root.worlds:
+        for obj in world.objects:
+            if obj.name.text == arm:
+                for prop in obj.properties:
+                    if prop.name.text == "tool":
+                        return prop.span
+    return None
 
 
 def write_outputs(result: CompileResult, out: Path) -> list[Path]:

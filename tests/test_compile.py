@@ -128,3 +128,84 @@ def test_missing_implementation_is_a_warning() -> None:
     assert warned and set(warned) <= {"pick_up", "put_down", "stack", "unstack"}
     (d,) = [d for d in result.diagnostics if d.code == "W103" and "'stack'" in d.message]
     assert d.line == 23 and d.column == 1
+
+
+def test_a_plan_with_nothing_to_learn_is_warned_with_the_free_line(tmp_path: Path) -> None:
+    # the paper's peg task with its three learnables fixed: `skilang learn` would refuse it
+    text = (ROOT / "tasks" / "peg_in_hole.sk").read_text()
+    fixed = text.replace(
+        "    evaluations 400\n",
+        "    evaluations 400\n    fix peg_insertion.force = -3 N\n"
+        "    fix peg_insertion.radius = 12 mm\n    fix peg_insertion.path_velocity = 0.03 m/s\n",
+    )
+    result = compile_file(str(tmp_path / "t.sk"), text=fixed)
+    assert result.ok and result.scenario is not None and not result.scenario.parameters
+    (d,) = [d for d in result.diagnostics if d.code == "W108"]
+    assert d.severity == "warning"
+    assert (d.line, d.column) == (fixed.splitlines().index("learn {") + 1, 1)  # the learn block
+    assert "no learnable parameter" in d.message
+    assert "free it in the learn block, e.g. `free go_to_linear.speed`" in d.message
+    assert "peg_insertion.force" in d.message  # the fixed ones are named
+    # a task with learnables, or a planning-only task (no learn block, no parameters): none
+    for task in ("peg_in_hole.sk", "blocksworld.sk"):
+        plain = compile_file(str(ROOT / "tasks" / task))
+        assert plain.ok and "W108" not in {d.code for d in plain.diagnostics}
+
+
+PICK_WITH_A_PEG_TOOL = """use stdlib.manipulation
+world {
+    arm: Arm { start home, tool "peg" }
+    home: Pose { joints (0, 0.2652, 0, -1.5307, 0, 1.3456, 0) rad }
+    tray: Tray { pose (0.45, -0.2, 0.3) m, size (300, 80, 20) mm }
+    a: Pose { relative_to tray, offset (-0.08, 0, 0) m }
+    b: Pose { relative_to tray, offset (0.08, 0, 0) m }
+    above_a: Pose { relative_to a, offset (0, 0, 0.15) m }
+    above_b: Pose { relative_to b, offset (0, 0, 0.15) m }
+    peg: Peg { radius 5 mm, length 60 mm }
+    at(arm, home)
+    hand_empty(arm)
+    object_at(peg, a)
+    approach_of(above_a, peg)
+    approach_of(above_b, b)
+}
+goal object_at(peg, b), hand_empty(arm)
+"""
+
+
+def test_a_peg_tool_without_a_held_peg_is_warned_where_it_is_named(tmp_path: Path) -> None:
+    result = compile_file(str(tmp_path / "t.sk"), text=PICK_WITH_A_PEG_TOOL)
+    assert result.ok
+    (d,) = [d for d in result.diagnostics if d.code == "W109"]
+    assert (d.line, d.column) == (3, 28)  # at `tool "peg"`
+    assert "'arm' has the tool \"peg\"" in d.message and "flange is bare" in d.message
+    assert "step 2 pick(arm, peg, a, above_a) cannot grasp with it" in d.message
+    assert 'give the arm `tool "gripper"`' in d.message and "`holding(arm, peg)`" in d.message
+    # the default tool is the peg tool: warned at the arm, since a planned step grasps
+    default = PICK_WITH_A_PEG_TOOL.replace(', tool "peg"', "")
+    (d,) = [d for d in compile_file(str(tmp_path / "t.sk"), text=default).diagnostics
+            if d.code == "W109"]  # fmt: skip
+    assert (d.line, d.column) == (3, 5)
+    # a gripper, or a peg tool holding its peg (the paper's task): nothing to say
+    gripper = PICK_WITH_A_PEG_TOOL.replace('tool "peg"', 'tool "gripper"')
+    for ok in (compile_file(str(tmp_path / "t.sk"), text=gripper),
+               compile_file(str(ROOT / "tasks" / "peg_in_hole.sk"))):  # fmt: skip
+        assert ok.ok and "W109" not in {d.code for d in ok.diagnostics}
+    # an explicit peg tool with nothing to grasp is still a bare flange, said so
+    moved = """use stdlib.manipulation
+world {
+    arm: Arm { start home, tool "peg" }
+    home: Pose { joints (0, 0.2652, 0, -1.5307, 0, 1.3456, 0) rad }
+    there: Pose { position (0.5, 0, 0.4) m }
+    at(arm, home)
+}
+goal at(arm, there)
+"""
+    (d,) = [d for d in compile_file(str(tmp_path / "t.sk"), text=moved).diagnostics
+            if d.code == "W109"]  # fmt: skip
+    assert (d.line, d.column) == (3, 28) and 'or write `tool "none"`' in d.message
+    assert "W109" not in {
+        d.code
+        for d in compile_file(
+            str(tmp_path / "t.sk"), text=moved.replace(', tool "peg"', "")
+        ).diagnostics
+    }  # the default tool, never asked to grasp: a bare flange is what it is

@@ -1,7 +1,8 @@
 """One bad input per diagnostic code: each asserts the code, the line and the column.
 
 In every source below, `@@` marks where the diagnostic must point; it is removed before
-checking. Planner-level codes (E802, E803) and W103 are covered in tests/test_compile.py.
+checking. Planner-level codes (E802, E803) and W103, W108, W109 are covered in
+tests/test_compile.py.
 """
 
 from __future__ import annotations
@@ -154,7 +155,7 @@ def _broken_reward_term() -> AbstractContextManager[object]:
 SETUP: dict[str, Callable[[], AbstractContextManager[object]]] = {"E313": _broken_reward_term}
 
 # Tested below, in test_compile.py or (W105, a planner time limit) in test_planners.py.
-NOT_HERE = {"E003", "E101", "E102", "E802", "E803", "W103", "W105"}
+NOT_HERE = {"E003", "E101", "E102", "E802", "E803", "W103", "W105", "W108", "W109"}
 NOT_HERE |= {"E004", "E005", "E006", "E103", "E104", "E105"}  # files and `use`: test_inputs.py
 
 
