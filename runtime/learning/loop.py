@@ -45,6 +45,7 @@ from skilang.runtime.learning.evaluation import (
     combine,
 )
 from skilang.runtime.learning.executor import Executor, make_executor
+from skilang.runtime.learning.hopeless import hopeless
 from skilang.runtime.learning.optimizers import make_optimizer, resolve
 from skilang.runtime.learning.optimizers.base import Optimizer, Suggestion
 from skilang.runtime.learning.plots import write_plots
@@ -77,6 +78,15 @@ from skilang.schema import OPTIMIZERS, ArgSpec
 
 class LearnError(Exception):
     """A run that cannot start or continue (bad task, bad resume directory)."""
+
+
+class HopelessRun(LearnError):
+    """The run stopped before its budget because it cannot succeed (runtime/learning/
+    hopeless.py); `result` holds what it recorded (its summary says why it stopped)."""
+
+    def __init__(self, message: str, result: LearnResult) -> None:
+        super().__init__(message)
+        self.result = result
 
 
 @dataclass
@@ -470,6 +480,8 @@ class _Loop:
         self.resumed = len(self.evaluations)
         self.next_id = max((ev.id for ev in self.evaluations), default=-1) + 1
         self._warned: set[str] = set()
+        #: why the run stopped before its budget (runtime/learning/hopeless.py), else None
+        self.stopped: str | None = None
         required = settings.require_success
         self.race = (
             None
@@ -515,7 +527,8 @@ class _Loop:
         inflight: dict[int, tuple[Future[Evaluation], Suggestion, float]] = {}
         sim_wall = 0.0
         try:
-            while len(self.evaluations) < budget:
+            # a run whose first evaluations cannot succeed stops (a resumed one at once)
+            while len(self.evaluations) < budget and not self._hopeless():
                 while (
                     len(inflight) < window
                     and len(self.evaluations) + len(inflight) < budget
@@ -557,7 +570,19 @@ class _Loop:
         finally:
             self.executor.shutdown()
             self.opt.close()
-        return self._finish(sim_wall)
+        result = self._finish(sim_wall)
+        if self.stopped is not None:
+            raise HopelessRun(
+                f"{self.stopped}; the run stopped after {len(self.evaluations)} evaluations "
+                f"(its summary records why): {self.run_dir.path}",
+                result,
+            )
+        return result
+
+    def _hopeless(self) -> bool:
+        """Whether the recorded evaluations say the run cannot succeed (the reason kept)."""
+        self.stopped = hopeless(self.evaluations, self.problem.tree)
+        return self.stopped is not None
 
     def _episodes_left(self, inflight: int) -> int:
         """Episodes the budget still allows beyond those recorded and the first stages of the
@@ -697,6 +722,8 @@ class _Loop:
             "limits": [limit.model_dump() for limit in self.settings.limits],
         }
         summary = summary_dict(self.evaluations, self.objectives, front, settings, timing)
+        if self.stopped is not None:
+            summary["stopped"] = self.stopped
         try:
             write_front(self.run_dir.path, front, self.objectives, self.run_dir.space.names)
             write_summary(self.run_dir.path, summary)
