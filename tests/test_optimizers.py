@@ -132,6 +132,42 @@ def test_same_seed_same_suggestions_and_a_resume_continues_them(
     assert _drive(resumed, 10, 1, list(part), problem=problem) == full
 
 
+def test_gp_refits_its_hyperparameters_as_the_results_grow() -> None:
+    """Every suggestion up to 20 results, then at each 10 % more: a function of n alone."""
+    sizes = [gp_backend.fit_size(n) for n in range(1, 60)]
+    assert sizes[:20] == list(range(1, 21))
+    assert sorted(set(sizes[19:])) == [20, 22, 24, 26, 29, 32, 35, 38, 42, 46, 51, 56]
+    assert all(gp_backend.fit_size(n) <= n for n in range(1, 500))
+    assert len({gp_backend.fit_size(n) for n in range(400)}) < 60  # refits at 400 results
+
+
+@pytest.mark.slow
+def test_gp_computed_ahead_same_suggestions_whoever_finishes_first(tmp_path: Path) -> None:
+    """Suggestion k is computed in the background from the results below k - workers, past
+    the kernels' first refits: the same suggestions however asks and tells interleave (in
+    batches, or one asked as each result is told, as the loop does), and resumed."""
+    opts = {"candidates": 300, "initial_samples": 5, "budget": 30}
+    full = _drive(_make("gp", tmp_path / "a", workers=2, **opts), 30, 2, [])
+    rolling = _make("gp", tmp_path / "b", workers=2, **opts)
+    inflight: list[Any] = []
+    asked: list[Params] = []
+    try:
+        while len(asked) < 30 or inflight:
+            while len(inflight) < 2 and len(asked) < 30:
+                inflight.append(s := rolling.ask(1)[0])
+                asked.append(s.params)
+            s = inflight.pop(0)
+            rolling.tell(s.key, s.params, *_plain(s.params))
+    finally:
+        rolling.close()
+    assert asked == full
+    part = full[:24]
+    resumed = _make("gp", tmp_path / "c", workers=2, **opts)
+    for p in part:
+        resumed.observe(p, *_plain(p))
+    assert _drive(resumed, 30, 2, list(part)) == full
+
+
 def test_optuna_gp_without_torch_is_a_clear_error(tmp_path: Path) -> None:
     if importlib.util.find_spec("torch") is not None:
         full = _drive(_make("optuna", tmp_path / "a", sampler="gp"), 6, 1, [])
@@ -388,15 +424,18 @@ def test_gp_believes_the_suggestions_in_flight(tmp_path: Path) -> None:
     opt = _make("gp", tmp_path, seed=5, initial_samples=17, candidates=300)
     problem = _landscape(0.5)
     _drive(opt, 16, 1, [], problem=problem)
-    out = opt.ask(1)[0]
     fits: list[tuple[list[Any], Any]] = []
+    handed: list[list[Any]] = []
     believe = opt._believe  # type: ignore[attr-defined]
 
     def spy(models: list[Any], *args: Any) -> Any:
         fits.append((models, believed := believe(models, *args)))
+        handed.append(args[-1])
         return believed
 
+    # installed before `out` is asked: the next suggestion is computed as soon as it is
     opt._believe = spy  # type: ignore[attr-defined]
+    out = opt.ask(1)[0]
     at = opt._encode(out.params)[None, :]  # type: ignore[attr-defined]
     opt.ask(1)
     ((models, (believed, front)),) = fits
@@ -405,8 +444,10 @@ def test_gp_believes_the_suggestions_in_flight(tmp_path: Path) -> None:
             cond.predict(at, return_std=True)[1][0] < 0.5 * plain.predict(at, return_std=True)[1][0]
         )
     assert any((row == at[0]).all() for row in front)
+    assert handed[-1] == [out.params]
     opt.tell(out.key, out.params, *problem(out.params))
-    assert out.key not in opt._pending  # type: ignore[attr-defined]
+    opt.ask(1)  # reads out's result: believes only the one asked after it
+    assert out.params not in handed[-1] and len(handed[-1]) == 1
 
 
 def test_random_search_ignores_the_violation(tmp_path: Path) -> None:
@@ -491,7 +532,7 @@ def test_gp_asks_about_the_noise_free_function(
     x = np.array([opt._encode(p) for p, _, _ in opt.history])  # type: ignore[attr-defined]
     y = np.array([losses for _, losses, _ in opt.history])
     y = (y - y.min(axis=0)) / (y.max(axis=0) - y.min(axis=0))
-    models = [opt._model(x, y[:, j], j) for j in range(2)]  # type: ignore[attr-defined]
+    models = [opt._model(f"loss{j}", x, y[:, j]) for j in range(2)]  # type: ignore[attr-defined]
     at = opt._encode(best)[None, :]  # type: ignore[attr-defined]
     for model in models:
         assert latent(model, at)[1][0] < 0.5 * model.predict(at, return_std=True)[1][0]

@@ -32,8 +32,11 @@ noise: `latent`): a result's noise is no improvement to be had, and counted as o
 the search on its best noisy result.
 
 The acquisition is maximised over random candidates and perturbations of the best results
-(for `ehvi`, the points of the front). Reproducible and resumable: suggestion k's weights,
-candidates, draws and model seeds are functions of (seed, k), and the models are fitted on the
+(for `ehvi`, the points of the front). The kernels' hyperparameters are refitted only as the
+results grow (every suggestion up to 20 results, then at each 10 % more: `fit_size`), on the
+first results, and every model conditions its kernel on all of them. Reproducible and
+resumable: suggestion k's weights, candidates and draws are functions of (seed, k), the
+hyperparameters of (seed, the first `fit_size(n)` results), and the models are fitted on the
 results in the order they were recorded (the loop tells them in id order), so a resumed run,
 rebuilt from the results, proposes what the uninterrupted one would have.
 """
@@ -42,6 +45,8 @@ from __future__ import annotations
 
 import math
 import warnings
+import zlib
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -76,6 +81,24 @@ DRAWS = 128
 FIT_POINTS = 150
 #: The reference point of the normalised losses (worst + 10 % of the range).
 REFERENCE = 1.1
+#: Kernel hyperparameters are refitted for every suggestion up to this many results, then
+#: each time the results have grown by REFIT_GROWTH since the last fit (`fit_size`): fitting
+#: them is most of a suggestion's cost (peg, 300 results: 6 of 10 s), conditioning the fitted
+#: kernel on every result is not, and a few more results barely move them.
+REFIT_ALWAYS, REFIT_GROWTH = 20, 1.1
+
+
+def fit_size(n: int) -> int:
+    """The number of results (the first ones told) whose fit gives the hyperparameters of a
+    model of n results: n up to REFIT_ALWAYS, then the largest of 20, 22, 24, 26, 29, ... (each
+    REFIT_GROWTH times the one before, rounded) not above n. A function of n alone, so that a
+    resumed run fits what the uninterrupted one did."""
+    if n <= REFIT_ALWAYS:
+        return n
+    size = REFIT_ALWAYS
+    while (grown := round(size * REFIT_GROWTH)) <= n:
+        size = grown
+    return size
 
 
 def latent(model: GaussianProcessRegressor, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -103,11 +126,18 @@ class GaussianProcessOptimizer(Optimizer):
         initial_samples: int,
         candidates: int = 2000,
         acquisition: str = "ehvi",  # or "parego"; the schema checks the learn block's option
+        workers: int = 1,
     ) -> None:
         super().__init__(space, n_objectives, seed, initial_samples)
         self.candidates = candidates
         self.acquisition = acquisition
-        self._pending: dict[int, Params] = {}  # handed out, result not told yet
+        self.workers = max(1, workers)
+        self._handed: list[Params] = []  # suggestion k's parameters (observed ones included)
+        # suggestion k, computed in the background as soon as the results it reads are told
+        self._prepared: dict[int, Future[Params]] = {}
+        self._thread: ThreadPoolExecutor | None = None
+        # a model's role -> (fit size, the kernel fitted on the first that many results)
+        self._kernels: dict[str, tuple[int, object]] = {}
 
     # ---- encoding: the parameters as a point of the unit cube ------------------------------
     def _encode(self, params: Params) -> np.ndarray:
@@ -138,14 +168,50 @@ class GaussianProcessOptimizer(Optimizer):
         return self.space.clip(out)
 
     def _uniform(self, rng: np.random.Generator, n: int) -> np.ndarray:
-        return np.array([self._encode(self.space.sample_uniform(rng)) for _ in range(n)])
+        """n points of the cube drawn as SearchSpace.sample_uniform draws parameters, encoded
+        (vectorised: 2000 candidates a suggestion)."""
+        columns: list[np.ndarray] = []
+        for p in self.space.parameters:
+            if p.type == "choice":
+                columns.append(np.eye(len(p.choices))[rng.integers(len(p.choices), size=n)])
+                continue
+            assert p.low is not None and p.high is not None
+            span = p.high - p.low
+            if p.type == "int":
+                values = rng.integers(int(p.low), int(p.high) + 1, size=n).astype(float)
+                columns.append(((values - p.low) / span if span > 0 else values * 0.0)[:, None])
+            else:
+                columns.append((rng.random(n) if span > 0 else np.zeros(n))[:, None])
+        return np.hstack(columns) if columns else np.empty((n, 0))
 
     # ---- the models ------------------------------------------------------------------------
     def _model(
-        self, x: np.ndarray, y: np.ndarray, seed: int, *, centred: bool = True
+        self,
+        role: str,
+        x: np.ndarray,
+        y: np.ndarray,
+        *,
+        centred: bool = True,
+        fit_y: np.ndarray | None = None,
     ) -> GaussianProcessRegressor:
-        """A GP of y over x. `centred`: its prior mean is the mean of y (y normalised);
-        otherwise 0 (y as given; the kernel's amplitude is fitted)."""
+        """A GP of y over x (rows in the order the results were told). `centred`: its prior
+        mean is the mean of y (y normalised); otherwise 0 (y as given; the kernel's amplitude
+        is fitted). The kernel's hyperparameters are those fitted on the first
+        `fit_size(len(x))` rows (of `fit_y` where given: targets that do not depend on the
+        later rows), kept per `role` until the next fit size."""
+        size = fit_size(len(x))
+        cached = self._kernels.get(role)
+        if cached is None or cached[0] != size:
+            head = (y if fit_y is None else fit_y)[:size]
+            seed = derived_seed(self.seed, size, 5, zlib.crc32(role.encode()))
+            cached = (size, self._fit(x[:size], head, seed, centred=centred).kernel_)
+            self._kernels[role] = cached
+        return self._conditioned(cached[1], x, y, centred=centred)
+
+    @staticmethod
+    def _fit(x: np.ndarray, y: np.ndarray, seed: int, *, centred: bool) -> GaussianProcessRegressor:
+        """A GP of y over x with its kernel's hyperparameters fitted (on at most FIT_POINTS
+        rows spread over x)."""
         # imported here: importing scikit-learn sets OpenMP variables in os.environ, which
         # importing skilang must not (tests/test_packaging.py); running this back end may
         from sklearn.exceptions import ConvergenceWarning
@@ -161,45 +227,91 @@ class GaussianProcessOptimizer(Optimizer):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
             gp.fit(x[rows], y[rows])
-        return gp if len(rows) == len(x) else self._condition(gp, x, y, centred=centred)
+        return gp
 
     @staticmethod
-    def _condition(
-        model: GaussianProcessRegressor, x: np.ndarray, y: np.ndarray, *, centred: bool = True
+    def _conditioned(
+        kernel: object, x: np.ndarray, y: np.ndarray, *, centred: bool = True
     ) -> GaussianProcessRegressor:
-        """`model`'s fitted kernel conditioned on (x, y), its hyperparameters kept."""
+        """A GP with `kernel` (fitted) conditioned on (x, y), its hyperparameters kept."""
         from sklearn.gaussian_process import GaussianProcessRegressor
 
-        return GaussianProcessRegressor(model.kernel_, normalize_y=centred, optimizer=None).fit(
-            x, y
-        )
+        return GaussianProcessRegressor(kernel, normalize_y=centred, optimizer=None).fit(x, y)
 
+    # ---- suggestions: each read from the results told before the one before it ------------
     def _suggestion(self, params: Params) -> Suggestion:
-        s = super()._suggestion(params)
-        self._pending[s.key] = params
-        return s
+        self._handed.append(params)
+        return super()._suggestion(params)
+
+    def _observe(
+        self, params: Params, losses: Losses, design: int | None, violation: Violation
+    ) -> None:
+        self._handed.append(params)
 
     def _tell(self, key: int, params: Params, losses: Losses, violation: Violation) -> None:
-        self._pending.pop(key, None)
+        self._prepare()
+
+    def _reads(self, k: int) -> int:
+        """How many results suggestion k reads: those of ids below k - K (K the workers).
+        The learning loop asks for k once the results below k - K + 1 are told, so k's
+        reads are told one evaluation earlier, and k is computed while the workers run
+        (`_prepare`) instead of while one of them waits; it is what a loop with K + 1
+        workers would ask, as deterministic, and a function of k alone (a resumed run asks
+        what the uninterrupted one did)."""
+        return max(0, k - self.workers)
+
+    def _prepare(self) -> None:
+        """Starts computing the next suggestion in the background once its results are told."""
+        k = self.asked
+        if k in self._prepared or self._design_left or len(self.history) < self._reads(k):
+            return
+        if self._thread is None:
+            self._thread = ThreadPoolExecutor(1, thread_name_prefix="gp-suggestion")
+        reads = self._reads(k)
+        told, pending = list(self.history[:reads]), list(self._handed[reads:k])
+        self._prepared[k] = self._thread.submit(self._next_one_thread, k, told, pending)
+
+    def _next_one_thread(
+        self, k: int, told: list[tuple[Params, Losses, Violation]], pending: list[Params]
+    ) -> Params:
+        with one_blas_thread():
+            return self._next(k, told, pending)
 
     def _ask(self, n: int) -> list[Suggestion]:
-        with one_blas_thread():
-            return [self._register(self._next(self.asked)) for _ in range(n)]
+        out = []
+        for _ in range(n):
+            k = self.asked
+            if k not in self._prepared:
+                reads = min(self._reads(k), len(self.history))  # asked early: what is told
+                told, pending = list(self.history[:reads]), list(self._handed[reads:k])
+                self._prepared[k] = _done(self._next_one_thread(k, told, pending))
+            out.append(self._register(self._prepared.pop(k).result()))
+            self._prepare()
+        return out
 
-    def _next(self, k: int) -> Params:
-        """Suggestion k (after the design): one acquisition step on the results told so far."""
+    def close(self) -> None:
+        if self._thread is not None:
+            for future in self._prepared.values():
+                future.cancel()
+            self._thread.shutdown(wait=True)
+            self._thread = None
+
+    def _next(
+        self, k: int, told: list[tuple[Params, Losses, Violation]], pending: list[Params]
+    ) -> Params:
+        """Suggestion k (after the design): one acquisition step on the results `told`, the
+        suggestions `pending` (handed out after them) believed at the models' means."""
         rng = np.random.default_rng(derived_seed(self.seed, k, 4))
         done = [
             (self._encode(p), losses, v)
-            for p, losses, v in self.history
+            for p, losses, v in told
             if losses is not None and all(math.isfinite(x) for x in losses)
         ]
         if len(done) < 2:  # nothing to model yet
             return self.space.sample_uniform(rng)
         x = np.array([d[0] for d in done])
-        y = np.array([d[1] for d in done], dtype=float)
-        low, high = y.min(axis=0), y.max(axis=0)
-        y = (y - low) / np.where(high > low, high - low, 1.0)
+        raw = np.array([d[1] for d in done], dtype=float)
+        y = _normalised(raw)
         feasible = np.array([v is None or v <= 0.0 for _, _, v in done])
         # the results whose front is to improve: the feasible ones. While none is, all of
         # them, and the objectives alone lead: a GP of violations that are all alike (success
@@ -213,16 +325,26 @@ class GaussianProcessOptimizer(Optimizer):
             # (push: 70 suggestions at one infeasible optimum), so every other one is uniform,
             # which bounds the wait for a first feasible result by twice random search's
             return self.space.sample_uniform(rng)
-        constraint = self._constraint(k)
+        constraint = self._constraint(told)
         if self.acquisition == "ehvi" and y.shape[1] == 2:
-            models = [self._model(x, y[:, j], derived_seed(self.seed, k, 5, j)) for j in range(2)]
+            # fitted on the raw losses: the fit then reads only the first results, whichever
+            # later ones set the normalisation (a GP of normalised targets is the same)
+            models = [self._model(f"loss{j}", x, y[:, j], fit_y=raw[:, j]) for j in range(2)]
             candidates = self._candidates(rng, x[self._front(models, x, feasible)])
-            models, front_x = self._believe(models, constraint, x, y, bar)
+            models, front_x = self._believe(models, constraint, x, y, bar, pending)
             score = self._ehvi(models, candidates, front_x, k)
         else:
             weights = rng.dirichlet(np.ones(y.shape[1]))
-            scalar = (weights * y).max(axis=1) + RHO * (weights * y).sum(axis=1)
-            model = self._model(x, scalar, derived_seed(self.seed, k, 5))
+            size = fit_size(len(x))  # the fit's own weights and normalisation: see _model
+            fit_weights = np.random.default_rng(derived_seed(self.seed, size, 8)).dirichlet(
+                np.ones(y.shape[1])
+            )
+            model = self._model(
+                "parego",
+                x,
+                _chebyshev(y, weights),
+                fit_y=_chebyshev(_normalised(raw[:size]), fit_weights),
+            )
             candidates = self._candidates(rng, x[np.argsort(model.predict(x))[:BEST]])
             mu, sigma = latent(model, candidates)
             score = self._improvement(mu, sigma, float(model.predict(bar).min()))
@@ -255,17 +377,18 @@ class GaussianProcessOptimizer(Optimizer):
         x: np.ndarray,
         y: np.ndarray,
         feasible_x: np.ndarray,
+        handed: list[Params],
     ) -> tuple[list[GaussianProcessRegressor], np.ndarray]:
         """A "kriging believer" for the suggestions still being evaluated (several workers):
         the models conditioned as if their results were the models' means (same kernels, so
         the uncertainty near them shrinks), and the feasible results joined by those predicted
         feasible; the next suggestion then looks elsewhere instead of beside them."""
-        if not self._pending:
+        if not handed:
             return models, feasible_x
-        pending = np.array([self._encode(p) for p in self._pending.values()])
+        pending = np.array([self._encode(p) for p in handed])
         xs = np.vstack([x, pending])
         believed = [
-            self._condition(m, xs, np.concatenate([y[:, j], m.predict(pending)]))
+            self._conditioned(m.kernel_, xs, np.concatenate([y[:, j], m.predict(pending)]))
             for j, m in enumerate(models)
         ]
         if constraint is not None:
@@ -294,19 +417,21 @@ class GaussianProcessOptimizer(Optimizer):
         gains = hypervolume_improvements_2d(means, ref, draws.reshape(-1, 2))
         return gains.reshape(len(candidates), DRAWS).mean(axis=1)
 
-    def _constraint(self, k: int) -> GaussianProcessRegressor | None:
+    def _constraint(
+        self, told: list[tuple[Params, Losses, Violation]]
+    ) -> GaussianProcessRegressor | None:
         """A GP of the violations of every result that has one (failed ones included, with
         the loop's violation), or None without a requirement."""
-        told = [(self._encode(p), v) for p, _, v in self.history if v is not None]
-        if not told:
+        known = [(self._encode(p), v) for p, _, v in told if v is not None]
+        if not known:
             return None
-        x = np.array([t[0] for t in told])
-        v = np.array([t[1] for t in told], dtype=float)
+        x = np.array([t[0] for t in known])
+        v = np.array([t[1] for t in known], dtype=float)
         # prior mean 0, the requirement's boundary: where no result is near, feasibility is a
         # coin toss (P = 0.5), not the run's average (mostly infeasible after the design,
         # which kept the search near its first feasible results: on peg, two of five seeds
         # never tried the gentle searches that met the requirement with half the force)
-        return self._model(x, v, derived_seed(self.seed, k, 6), centred=False)
+        return self._model("violation", x, v, centred=False)
 
     def _candidates(self, rng: np.random.Generator, centres: np.ndarray) -> np.ndarray:
         """Uniform candidates, and perturbations of `centres` (the best results so far)."""
@@ -328,6 +453,23 @@ class GaussianProcessOptimizer(Optimizer):
         return (best - mu) * norm.cdf(z) + sigma * norm.pdf(z)
 
 
+def _done(value: Params) -> Future[Params]:
+    future: Future[Params] = Future()
+    future.set_result(value)
+    return future
+
+
+def _normalised(y: np.ndarray) -> np.ndarray:
+    """Losses scaled to [0, 1] per objective over their rows."""
+    low, high = y.min(axis=0), y.max(axis=0)
+    return (y - low) / np.where(high > low, high - low, 1.0)
+
+
+def _chebyshev(y: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """ParEGO's augmented Chebyshev scalarisation of normalised losses."""
+    return (weights * y).max(axis=1) + RHO * (weights * y).sum(axis=1)
+
+
 def _create(run: OptimizerRun) -> GaussianProcessOptimizer:
     return GaussianProcessOptimizer(
         run.space,
@@ -336,6 +478,7 @@ def _create(run: OptimizerRun) -> GaussianProcessOptimizer:
         run.initial_samples,
         candidates=int(run.options["candidates"]),
         acquisition=str(run.options["acquisition"]),
+        workers=run.workers,
     )
 
 
