@@ -77,7 +77,14 @@ def test_outputs_are_byte_identical(tmp_path: Path) -> None:
 def test_scenario_is_complete_json(tmp_path: Path) -> None:
     write_outputs(compile_file(str(ROOT / "tasks" / "peg_in_hole.sk")), tmp_path)
     data = json.loads((tmp_path / "scenario.json").read_text())
-    assert data["budget"] == {"evaluations": 400, "worlds": 7, "episode_s": 18.0, "seed": 0}
+    assert data["budget"] == {
+        "evaluations": 400,
+        "worlds": 7,
+        "episode_s": 18.0,
+        "seed": 0,
+        "race": None,
+        "episodes": None,
+    }
     assert data["optimizer"] == {"name": "default", "options": {"initial_samples": 60}}
     assert [o["name"] for o in data["objectives"]] == ["insertion", "force"]
     assert data["require_success"] == 0.9  # `require success >= 90 %`
@@ -94,7 +101,7 @@ UNSOLVABLE = """use stdlib.manipulation
 world {
     arm: Arm { start home }
     home: Pose { joints (0, 0, 0, 0, 0, 0, 0) rad }
-    slot: Pose { position (0.4, 0, 0.3) m }
+    slot: Pose { position (0.55, 0, 0.3) m }  // in reach: 0.4 m bends the elbow too far
     peg: Peg { radius 5 mm }
     object_at(peg, slot)
     at(arm, home)
