@@ -24,7 +24,7 @@ import py_trees
 from skilang.bt.skill_behaviour import SkillBehaviour
 from skilang.runtime.backend import SimulationBackend
 from skilang.runtime.motion import LinearMotion
-from skilang.runtime.objects.base import BOTTOM
+from skilang.runtime.objects.base import BOTTOM, GRASP
 from skilang.runtime.scene import Scene, build_scene
 from skilang.runtime.tools import TOOL_GEOM
 from skilang.runtime.trace import robot_contact_force
@@ -42,6 +42,8 @@ FOOTPRINT_MARGIN = 0.01
 #: m: the height the world model's surfaces are probed from (above anything in the cell)
 PROBE_TOP = 3.0
 _DOWN = np.array([0.0, 0.0, -1.0])
+#: N: the sensed upward contact force that is a surface (the trace's touchdown threshold)
+TOUCH_FORCE = 1.0
 
 Status = py_trees.common.Status
 
@@ -157,6 +159,26 @@ def sensed_force(backend: SimulationBackend) -> np.ndarray:
     force the arm's protective stop reads (runtime/limits.py); here as an ideal sensor (no
     noise, no lag). `[0, 0, f]` with f > 0: something pushes the tool up (a surface below)."""
     return robot_contact_force(backend.data, backend.scene.robot_geoms)
+
+
+def supported(backend: SimulationBackend, threshold: float) -> bool:
+    """Whether the sensed contact force (`sensed_force`) pushes the robot up by at least
+    `threshold` (N), more than sideways: what the tool or the object it holds touches is a
+    surface below it, not the friction of a side it slides down along."""
+    force = sensed_force(backend)
+    return bool(force[2] >= threshold and force[2] >= hypot(force))
+
+
+def believed_in_hand(backend: SimulationBackend, obj: str, which: str) -> np.ndarray:
+    """Where anchor `which` of the object the gripper holds is relative to the tool point (m,
+    world), as the world model has it: the object sits in the fingers at its believed `grasp`
+    anchor, where `pick` closes them, in the orientation it was believed to have (the tool
+    points down throughout). An object without those anchors (no geometry) is at the tool
+    point. Not where the simulated object sits in the fingers: a real arm does not know that."""
+    try:
+        return backend.believed_anchor(obj, which) - backend.believed_anchor(obj, GRASP)
+    except KeyError:
+        return np.zeros(3)
 
 
 # ---- what the world model says is below the tool ------------------------------------------

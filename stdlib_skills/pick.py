@@ -1,10 +1,10 @@
 """pick: grasp an object from above with the gripper and lift it to the approach pose.
 
-Phases: `pregrasp` (open the fingers; move above the object's believed `grasp` anchor),
-`descend` (down to it, slowly), `close` (close the fingers with the grasp force and let them
-settle), `lift` (up to the approach pose). Fails, as a recorded outcome, when the arm's tool
-cannot grasp, when the fingers close on nothing, or when the object is not in the hand after
-the lift (it slipped out or was never held).
+Phases: `pregrasp` (open the fingers; move above the object's believed `grasp` anchor plus the
+approach offsets), `descend` (down to it, slowly), `close` (close the fingers with the grasp
+force and let them settle), `lift` (up to the approach pose). Fails, as a recorded outcome,
+when the arm's tool cannot grasp, when the fingers close on nothing, or when the object is not
+in the hand after the lift (it slipped out or was never held).
 """
 
 from __future__ import annotations
@@ -25,10 +25,12 @@ HELD_TOLERANCE = 0.01  # m: the grasp anchor within this of the tool point: held
 
 
 class Pick(MotionSkill):
-    """Parameters: `grasp_force` (N per finger)."""
+    """Parameters: `approach_offset_x/y` (m, world axes) added to the believed grasp point:
+    where the fingers close, so that a part whose position the world model has wrong by a
+    systematic error is grasped where it is; `grasp_force` (N per finger)."""
 
     ARGUMENTS = ("arm", "obj", "where", "approach")
-    PARAMETERS = ("grasp_force",)
+    PARAMETERS = ("approach_offset_x", "approach_offset_y", "grasp_force")
 
     def initialise(self) -> None:
         super().initialise()
@@ -41,6 +43,7 @@ class Pick(MotionSkill):
             return  # update() fails, saying why
         backend.gripper.open()
         self.grasp = backend.believed_anchor(self.obj, GRASP)
+        self.grasp[:2] += [self.number("approach_offset_x"), self.number("approach_offset_y")]
         self.move("pregrasp", self.grasp + np.array([0.0, 0.0, PREGRASP_HEIGHT]), APPROACH_SPEED)
 
     def _holding(self) -> bool:

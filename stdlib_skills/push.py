@@ -22,11 +22,11 @@ from skilang.runtime.motion import LinearMotion
 from skilang.runtime.objects.base import BOTTOM
 from skilang.stdlib.common import (
     TOOL_DOWN,
+    TOUCH_FORCE,
     Descent,
     MotionSkill,
     Status,
-    hypot,
-    sensed_force,
+    supported,
 )
 
 STIFFNESS = 700.0  # N/m
@@ -43,7 +43,6 @@ TOUCH_CLEARANCE = 0.005  # m: the approach ends at most this above the believed 
 #: slower costs time the 12 s push episodes do not have (a push ends 10.4-11.6 s in).
 TOUCH_SPEED = 0.008
 TOUCH_DEPTH = 0.005  # m below the believed surface: the descent stops there untouched
-TOUCH_FORCE = 1.0  # N: the sensed upward contact force that is the surface (the trace's touchdown)
 TOUCH_LAG = 0.001  # m: the tool this far above its lowered reference, still: it stands on it
 STILL = 0.002  # m/s
 
@@ -100,8 +99,7 @@ class Push(MotionSkill):
         its reference, still (from the joint state)."""
         backend = self.backend
         assert backend is not None
-        force = sensed_force(backend)
-        if force[2] >= TOUCH_FORCE and force[2] >= hypot(force):
+        if supported(backend, TOUCH_FORCE):
             return True
         lag = float(backend.tool_position()[2] - backend.command.effective_reference()[2])
         speed = abs(float(backend.tool_velocity()[2]))

@@ -148,3 +148,95 @@ def test_evaluate_starts_a_task_without_start_choices_from_its_arm_s_start(
     assert report["start_names"] == ["home"]
     r = skilang("evaluate", "tasks/pick_and_insert.sk", "--baseline", "planner", "--starts", "all")
     assert r.returncode == 1 and "draws no start configurations" in r.stderr
+
+
+#: tasks/slot_transfer.sk without its learn block, its target tray displaced by 4 mm in x and
+#: -2 mm in y in every world (the world model keeps the nominal pose)
+TRANSFER = (ROOT / "tasks" / "slot_transfer.sk").read_text().split("\nlearn {")[0]
+for axis, noise in (("x", "uniform(3.9, 4.1) mm"), ("y", "uniform(-2.1, -1.9) mm")):
+    line = f"target.pose.{axis} += normal(0, 3) mm clip 9 mm"
+    assert line in TRANSFER
+    TRANSFER = TRANSFER.replace(line, f"target.pose.{axis} += {noise}")
+
+
+@pytest.fixture(scope="module")
+def displaced_slot(tmp_path_factory: pytest.TempPathFactory) -> CompileResult:
+    path = tmp_path_factory.mktemp("transfer") / "transfer.sk"
+    path.write_text(TRANSFER)
+    return _compiled(path)
+
+
+def test_place_absorbs_a_few_mm_of_slot_error(displaced_slot: CompileResult) -> None:
+    """The target slot is 4.5 mm from where the world model has it, more than the slot's 2 mm
+    of play: the peg lands on the collar, which place senses (it stops 13-15 mm high), finds
+    the opening with its spiral and lets go on the tray's plate. Without the search it fails
+    saying how high the peg stands; an approach offset that makes up for the error places it
+    without one (a systematic error learned away)."""
+    task, tree = displaced_slot.task, displaced_slot.tree
+    assert task and tree
+    world = sample_world(task, 0, 0)
+    slot = world.obj("to_slot").position
+    assert slot is not None
+    believed = np.array([0.55, 0.10, 0.20])
+    assert 0.004 < np.hypot(*(slot[:2] - believed[:2])) < 0.005
+
+    result = run_episode(task, tree, world, make_controller, {}, 30.0)
+    assert result.success, result.message
+    tip = result.trace.objects["peg"][-1]
+    # in the collar (a 12-gon around 7 mm: up to 2.25 mm of play), on the plate
+    assert np.hypot(*(tip[:2] - slot[:2])) < 0.0025 and abs(tip[2] - slot[2]) < 0.002
+    assert result.peaks.max_N < 50.0  # lowered at 10 mm/s, released at 5 N
+
+    stuck = run_episode(task, tree, world, make_controller, {"place.search_radius": 0.0}, 30.0)
+    assert stuck.status == "failure" and stuck.failed_step is not None
+    assert stuck.failed_step.startswith("step 4 place")
+    assert "above 'to_slot' (no search" in stuck.message
+    high = float(stuck.message.split("stands ")[1].split(" mm")[0])
+    assert 10.0 < high < 17.0  # the collar is 15 mm high
+
+    offset = slot[:2] - believed[:2]
+    aimed = {
+        "place.search_radius": 0.0,
+        "place.approach_offset_x": float(offset[0]),
+        "place.approach_offset_y": float(offset[1]),
+    }
+    result = run_episode(task, tree, world, make_controller, aimed, 30.0)
+    assert result.success, result.message
+
+
+def test_pick_and_place_parameters_are_learnable(displaced_slot: CompileResult) -> None:
+    """The compliant pick and place's parameters are learnable wherever they are planned, in
+    SI with the unit the library declares them in; tasks/slot_transfer.sk narrows and fixes
+    some in its learn block."""
+    scenario = displaced_slot.scenario
+    assert scenario is not None
+    params = {p.name: p for p in scenario.parameters}
+    expected = {
+        "pick.approach_offset_x": (-0.005, 0.005, 0.0, "mm"),
+        "pick.approach_offset_y": (-0.005, 0.005, 0.0, "mm"),
+        "place.approach_offset_x": (-0.005, 0.005, 0.0, "mm"),
+        "place.approach_offset_y": (-0.005, 0.005, 0.0, "mm"),
+        "place.search_radius": (0.0, 0.015, 0.008, "mm"),
+        "place.lowering_speed": (0.005, 0.04, 0.01, "mm/s"),
+        "place.release_force": (1.0, 20.0, 5.0, "N"),
+    }
+    assert set(params) == set(expected)
+    for name, (low, high, default, unit) in expected.items():
+        p = params[name]
+        assert (p.low, p.high, p.default) == pytest.approx((low, high, default)), name
+        assert p.declared_unit == unit, name
+
+    task = _compiled(ROOT / "tasks" / "slot_transfer.sk").scenario
+    assert task is not None
+    learned = {p.name: [p.low, p.high] for p in task.parameters}
+    narrowed = {
+        "place.approach_offset_x": [-0.002, 0.002],
+        "place.approach_offset_y": [-0.002, 0.002],
+        "place.search_radius": [0.008, 0.015],
+        "place.lowering_speed": [0.005, 0.04],
+        "place.release_force": [1.0, 20.0],
+    }
+    assert set(learned) == set(narrowed)
+    for name, bounds in narrowed.items():
+        assert learned[name] == pytest.approx(bounds), name
+    assert {f.name for f in task.fixed} >= {"pick.approach_offset_x", "pick.approach_offset_y"}
