@@ -8,7 +8,9 @@ worlds W (its learn block's `worlds`, or `--worlds`):
 
 - `plain`: `--evaluations` evaluations of W worlds each (the learner as it was);
 - `raced`: `race N` (runtime/learning/race.py; N = `--race`, 0: 2W + 1) over a budget of
-  `--evaluations` x W episodes.
+  `--evaluations` x W episodes;
+- `random` (only when asked for in `--learners`): random search, `--random-factor` times
+  `--evaluations` evaluations of W worlds, the yardstick the optimiser must beat with fewer.
 
 Then every front solution of every run is validated on `--validate` fresh worlds from the
 known starts (`skilang validate`, its seed derived from the run's: the same fresh worlds for
@@ -41,7 +43,7 @@ from skilang.runtime.learning.validation import validate
 from skilang.runtime.learning.validation_file import read_validation, write_validation
 
 ROOT = Path(__file__).resolve().parent.parent
-LEARNERS = ("plain", "raced")
+LEARNERS = ("plain", "raced", "random")
 
 
 def _task_file(task: str) -> str:
@@ -63,6 +65,11 @@ def _run(task: str, learner: str, seed: int, out: Path, args: argparse.Namespace
     }
     if learner == "plain":
         learn(_task_file(task), out=out, evaluations=args.evaluations, **common)
+    elif learner == "random":
+        common["optimizer"] = "random"
+        learn(
+            _task_file(task), out=out, evaluations=args.evaluations * args.random_factor, **common
+        )
     else:
         race = args.race or 2 * w + 1
         learn(_task_file(task), out=out, evaluations=budget, race=race, episodes=budget, **common)
@@ -116,7 +123,8 @@ def main() -> int:
     ap.add_argument("--validate", type=int, default=50, help="fresh worlds per solution")
     ap.add_argument("--optimizer", default="default")
     ap.add_argument("--episode", type=float, default=0.0, help="episode s (0: the task's)")
-    ap.add_argument("--learners", nargs="+", default=list(LEARNERS), choices=LEARNERS)
+    ap.add_argument("--learners", nargs="+", default=["plain", "raced"], choices=LEARNERS)
+    ap.add_argument("--random-factor", type=int, default=4, help="random's evaluations / E")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "budget")
     ap.add_argument("--report", action="store_true", help="run nothing: report what is there")
