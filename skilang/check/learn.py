@@ -302,16 +302,7 @@ def _requirement(scope: Scope, file: str, r: ast.Requirement) -> float | Limit |
         _unknown_quantity(scope, file, r)
         _either_kind(scope, file, r)
         return None
-    ok = True
-    if r.op != ">=":
-        scope.bag.error(
-            "E723",
-            f"a required rate is a lower bound written with `>=`, not `{r.op}`",
-            file,
-            r.op_span,
-            "for example `require success >= 90 %`",
-        )
-        ok = False
+    ok = _operator(scope, file, r, ">=", "a required rate is a lower bound", "success >= 90 %")
     value = r.value
     written = f"{value.text} %" if r.percent else value.text
     if value.unit is not None:
@@ -340,19 +331,33 @@ def _requirement(scope: Scope, file: str, r: ast.Requirement) -> float | Limit |
     return fraction if ok else None
 
 
+def _operator(
+    scope: Scope, file: str, r: ast.Requirement, op: str, what: str, example: str
+) -> bool:
+    """Whether the requirement is written with `op`; E723 (`what`, then `example`) if not."""
+    if r.op == op:
+        return True
+    scope.bag.error(
+        "E723",
+        f"{what} written with `{op}`, not `{r.op}`",
+        file,
+        r.op_span,
+        f"for example `require {example}`",
+    )
+    return False
+
+
 def _limit(scope: Scope, file: str, r: ast.Requirement, measure: Measure) -> Limit | None:
     """`require MEASURE <= BOUND UNIT`: the bound in SI, dimension-checked (E402/E403), an
     upper bound (E723) and positive (E724)."""
-    ok = True
-    if r.op != "<=":
-        scope.bag.error(
-            "E723",
-            f"a limit on '{measure.name}' is an upper bound written with `<=`, not `{r.op}`",
-            file,
-            r.op_span,
-            f"for example `require {measure.name} <= 50 {measure.unit}`",
-        )
-        ok = False
+    ok = _operator(
+        scope,
+        file,
+        r,
+        "<=",
+        f"a limit on '{measure.name}' is an upper bound",
+        f"{measure.name} <= 50 {measure.unit}",
+    )
     if r.percent:
         scope.bag.error(
             "E724",
