@@ -109,7 +109,9 @@ def test_a_pick_that_closes_on_nothing_fails_naming_the_step(tmp_path: Path) -> 
 
 def test_pick_without_a_gripper_fails_with_the_reason(tmp_path: Path) -> None:
     path = tmp_path / "nogripper.sk"
-    path.write_text(PICK_PLACE.replace('tool "gripper"', 'tool "pusher"'))
+    # the tray 0.1 m further out: slot a is too close to the base for the longer pusher (E626)
+    text = PICK_PLACE.replace('tool "gripper"', 'tool "pusher"')
+    path.write_text(text.replace("pose (0.45, -0.2, 0.2) m", "pose (0.55, -0.2, 0.2) m"))
     compiled = _compiled(path)
     task, tree = compiled.task, compiled.tree
     assert task and tree
