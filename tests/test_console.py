@@ -702,12 +702,20 @@ def _clone_of_one_record(into: Path, task_file: str, with_tasks: bool = True) ->
 
 @pytest.mark.slow
 def test_a_task_path_from_another_machine_is_followed_relative_to_the_run(tmp_path: Path) -> None:
+    # a fresh run: a committed record's task hash holds only while the standard library it
+    # was learned with is unchanged, and export checks it
     clone = tmp_path / "clone"
-    name = _clone_of_one_record(clone, "/home/someone/skilang/tasks/peg_in_hole.sk")
+    (clone / "tasks").mkdir(parents=True)
+    run = learn_tiny(peg_without_requirement(clone / "tasks"), clone / "runs" / "r", 2)
+    settings = json.loads((run / "run.json").read_text())
+    foreign = {**settings, "task_file": "/home/someone/skilang/tasks/peg.sk"}
+    (run / "run.json").write_text(json.dumps(foreign))
+    (run / "scenario.json").unlink()  # as in the committed records: recomputed from the task
+    name = "runs/r"
     doc = console(clone).get("/api/run", params={"path": name}).json()
-    assert doc["task"] == "tasks/peg_in_hole.sk" and doc["absent"] == {}
-    assert str(clone / "tasks" / "peg_in_hole.sk") in doc["notes"][0]
-    assert len(doc["evaluations_list"]) == 400
+    assert doc["task"] == "tasks/peg.sk" and doc["absent"] == {}
+    assert str(clone / "tasks" / "peg.sk") in doc["notes"][0]
+    assert len(doc["evaluations_list"]) == 2
     # the command line follows it as well: export compiles the run's task (content hash checked)
     exported = skilang("export", f"{clone / name}#0", "--out", str(tmp_path / "policy.json"))
     assert exported.returncode == 0, exported.stderr

@@ -4,6 +4,7 @@ the touchdown peak, and where the peaks are reported (`skilang run --json`, eval
 
 from __future__ import annotations
 
+import csv
 import math
 from pathlib import Path
 from typing import Any
@@ -323,14 +324,28 @@ def test_damaged_force_columns_are_refused_with_file_line_and_column(
 def test_a_run_directory_from_before_the_later_columns_is_refused_clearly(
     later: tuple[str, ...], tmp_path: Path, peg: CompileResult
 ) -> None:
+    """Continuing it is refused (a resume inspects the file); reading it (pareto, validate,
+    the console) gives its evaluations, what the older skilang did not record unknown."""
     run = _run(tmp_path, peg, 1)
+    ((ev, _),) = run.read()
     lines = run.evaluations_path.read_text().splitlines()
-    header = [c for c in lines[0].split(",") if c not in later]
-    run.evaluations_path.write_text(",".join(header) + "\n")
+    header = lines[0].split(",")
+    kept = [i for i, c in enumerate(header) if c not in later]
+    rows = [next(csv.reader([line])) for line in lines]
+    with run.evaluations_path.open("w", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerows([[r[i] for i in kept] for r in rows])
     with pytest.raises(
         RunDirectoryError, match=rf"csv:1: not this run's columns: .*older skilang.*{later[-1]}"
     ):
-        run.read()
+        run.inspect()
+    ((old, _),) = run.read()
+    assert (old.id, old.params, old.objectives) == (ev.id, ev.params, ev.objectives)
+    assert old.feasible(run.required) == ev.feasible(run.required)
+    for was, now in zip(ev.worlds, old.worlds, strict=True):
+        assert (now.status, now.success) == (was.status, was.success)
+        if "touchdown_N" in later:
+            assert math.isnan(now.touchdown_N) and math.isnan(now.max_contact_N)
+        assert now.message == "" and now.failed_step == ""
 
 
 # ---- the real pipeline ----------------------------------------------------------------------

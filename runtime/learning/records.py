@@ -35,7 +35,7 @@ import math
 import os
 import signal
 import stat
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -435,8 +435,11 @@ class RunDirectory:
     # ---- evaluations.csv: reading ------------------------------------------------------------
     def read(self) -> list[tuple[Evaluation, float]]:
         """Completed evaluations (and each one's optimiser seconds), in file order; a torn last
-        line is left out (and left in the file: see `recover`). RunDirectoryError on damage."""
-        return self._scan()[0]
+        line is left out (and left in the file: see `recover`). RunDirectoryError on damage.
+        A file of an older skilang, without some of the LATER_COLUMNS, is read as far as it
+        goes: its worlds' force peaks unknown (NaN), their reasons not recorded, `feasible`
+        taken from the success rate; only continuing it is refused (`inspect`)."""
+        return self._scan(older_readable=True)[0]
 
     def recover(self) -> tuple[list[tuple[Evaluation, float]], str | None]:
         """As `read`, and cuts a torn last line away (the writer must hold the lock); returns
@@ -474,8 +477,12 @@ class RunDirectory:
             f"removed; {what} is written again"
         )
 
-    def _scan(self) -> tuple[list[tuple[Evaluation, float]], int | None, int]:
-        """(evaluations, the size to cut a torn last line back to or None, its line number)."""
+    def _scan(
+        self, *, older_readable: bool = False
+    ) -> tuple[list[tuple[Evaluation, float]], int | None, int]:
+        """(evaluations, the size to cut a torn last line back to or None, its line number).
+        `older_readable`: a file without some of the LATER_COLUMNS (an older skilang's) is
+        read, those columns taken as unknown; otherwise it is refused."""
         path = self.evaluations_path
         if not path.exists():
             return [], None, 0
@@ -493,13 +500,16 @@ class RunDirectory:
         header = self._fields(lines[0], 1)
         missing = [c for c in self.columns if c not in header]
         older = header == [c for c in self.columns if c in header]
+        unknown: dict[str, str] = {}
         if missing and older and set(missing) <= set(LATER_COLUMNS):
-            raise RunDirectoryError(
-                f"{path}:1: not this run's columns: written by an older skilang, before "
-                f"the columns {', '.join(missing)}; this version cannot continue it: start "
-                "a new run"
-            )
-        if header != self.columns:
+            if not older_readable:
+                raise RunDirectoryError(
+                    f"{path}:1: not this run's columns: written by an older skilang, before "
+                    f"the columns {', '.join(missing)}; this version cannot continue it: "
+                    "start a new run (skilang pareto, validate and the console still read it)"
+                )
+            unknown = dict.fromkeys(missing, "")
+        elif header != self.columns:
             raise RunDirectoryError(
                 f"{path}:1: not this run's columns (the task's parameters or objectives changed?)"
                 f": expected {','.join(self.columns)}; found {','.join(header)}"
@@ -508,13 +518,13 @@ class RunDirectory:
         seen: dict[int, int] = {}
         for number, raw in enumerate(lines[1:], start=2):
             fields = self._fields(raw, number)
-            if len(fields) != len(self.columns):
+            if len(fields) != len(header):
                 raise RunDirectoryError(
                     f"{path}:{number}: a damaged row ({len(fields)} fields, expected "
-                    f"{len(self.columns)}): repair or remove it, then --resume"
+                    f"{len(header)}): repair or remove it, then --resume"
                 )
-            rec = dict(zip(self.columns, fields, strict=True))
-            ev, optimizer_s = self._evaluation(rec, number)
+            rec = unknown | dict(zip(header, fields, strict=True))
+            ev, optimizer_s = self._evaluation(rec, number, set(unknown))
             if ev.id in seen:
                 raise RunDirectoryError(
                     f"{path}:{number}: id {ev.id} repeats line {seen[ev.id]}: remove one of them"
@@ -533,7 +543,11 @@ class RunDirectory:
         except csv.Error as exc:
             raise RunDirectoryError(f"{path}:{number}: not a CSV row ({exc})") from exc
 
-    def _evaluation(self, rec: dict[str, str], number: int) -> tuple[Evaluation, float]:
+    def _evaluation(
+        self, rec: dict[str, str], number: int, unknown: Collection[str] = ()
+    ) -> tuple[Evaluation, float]:
+        """Row `number` (`rec`: column -> text); the columns in `unknown` were not recorded
+        (an older skilang's file): their defaults kept, their checks skipped."""
         where = f"{self.evaluations_path}:{number}"
 
         def bad(column: str, what: str) -> RunDirectoryError:
@@ -589,7 +603,7 @@ class RunDirectory:
             outcomes.append(WorldOutcome(i, status, status == "success", {}, 0.0))
         if len(outcomes) != worlds:
             raise bad("statuses", f"{len(outcomes)} worlds, but the row says {worlds}")
-        for column in FORCE_COLUMNS:
+        for column in (c for c in FORCE_COLUMNS if c not in unknown):
             forces = self._forces(rec[column], [o.index for o in outcomes])
             if forces is None:
                 raise bad(
@@ -597,11 +611,14 @@ class RunDirectory:
                 )
             for o, force in zip(outcomes, forces, strict=True):
                 setattr(o, column, force)
-        self._read_reasons(rec[REASONS], outcomes, bad)
+        if REASONS not in unknown:
+            self._read_reasons(rec[REASONS], outcomes, bad)
         if sum(o.success for o in outcomes) != successes or success_rate > 1.0:
             raise bad("successes", "does not match the statuses")
         feasible = rec["feasible"].strip()
-        if feasible not in ("", "0", "1") or (feasible == "") != (self.required is None):
+        if "feasible" in unknown:
+            pass  # Evaluation.feasible judges the success rate
+        elif feasible not in ("", "0", "1") or (feasible == "") != (self.required is None):
             expected = "empty (the run has no requirement)" if self.required is None else "1 or 0"
             raise bad("feasible", f"expected {expected}")
         ev = Evaluation(
