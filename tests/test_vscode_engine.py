@@ -196,7 +196,8 @@ def test_stdlib_declarations_and_range_units(
             assert "keyword.declaration.skilang" in found[(n, head[1])], (n, line)
             assert "entity.name.type.skilang" in found[(n, head[2])], (n, line)
             declared += 1
-        for unit in re.findall(r"\bin \[[^\]]*\] ([A-Za-z/^0-9]+)", line):
+        code = line.split("//", 1)[0]  # a range quoted in a comment is comment
+        for unit in re.findall(r"\bin \[[^\]]*\] ([A-Za-z/^0-9]+)", code):
             assert "keyword.other.unit.skilang" in found.get((n, unit), []), (n, line)
             ranged += 1
     assert declared >= 10 and ranged >= 10, (declared, ranged)
