@@ -166,3 +166,24 @@ def cli_in_process(argv: list[str]) -> tuple[int, str]:
         except SystemExit as exc:
             code = exc.code if isinstance(exc.code, int) else 2
     return code, err.getvalue()
+
+
+#: A pick-and-place task whose arm has a peg tool and holds nothing (W109: no holding fact).
+PICK_WITH_A_PEG_TOOL = """use stdlib.manipulation
+world {
+    arm: Arm { start home, tool "peg" }
+    home: Pose { joints (0, 0.2652, 0, -1.5307, 0, 1.3456, 0) rad }
+    tray: Tray { pose (0.45, -0.2, 0.3) m, size (300, 80, 20) mm }
+    a: Pose { relative_to tray, offset (-0.08, 0, 0) m }
+    b: Pose { relative_to tray, offset (0.08, 0, 0) m }
+    above_a: Pose { relative_to a, offset (0, 0, 0.15) m }
+    above_b: Pose { relative_to b, offset (0, 0, 0.15) m }
+    peg: Peg { radius 5 mm, length 60 mm }
+    at(arm, home)
+    hand_empty(arm)
+    object_at(peg, a)
+    approach_of(above_a, peg)
+    approach_of(above_b, b)
+}
+goal object_at(peg, b), hand_empty(arm)
+"""

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+from helpers import PICK_WITH_A_PEG_TOOL
 
 from skilang.compiler import OUTPUT_FILES, compile_file, write_outputs
 from skilang.val import parse_pddl, validate_plan
@@ -157,26 +158,6 @@ def test_a_plan_with_nothing_to_learn_is_warned_with_the_free_line(tmp_path: Pat
     for task in ("peg_in_hole.sk", "blocksworld.sk"):
         plain = compile_file(str(ROOT / "tasks" / task))
         assert plain.ok and "W108" not in {d.code for d in plain.diagnostics}
-
-
-PICK_WITH_A_PEG_TOOL = """use stdlib.manipulation
-world {
-    arm: Arm { start home, tool "peg" }
-    home: Pose { joints (0, 0.2652, 0, -1.5307, 0, 1.3456, 0) rad }
-    tray: Tray { pose (0.45, -0.2, 0.3) m, size (300, 80, 20) mm }
-    a: Pose { relative_to tray, offset (-0.08, 0, 0) m }
-    b: Pose { relative_to tray, offset (0.08, 0, 0) m }
-    above_a: Pose { relative_to a, offset (0, 0, 0.15) m }
-    above_b: Pose { relative_to b, offset (0, 0, 0.15) m }
-    peg: Peg { radius 5 mm, length 60 mm }
-    at(arm, home)
-    hand_empty(arm)
-    object_at(peg, a)
-    approach_of(above_a, peg)
-    approach_of(above_b, b)
-}
-goal object_at(peg, b), hand_empty(arm)
-"""
 
 
 def test_a_peg_tool_without_a_held_peg_is_warned_where_it_is_named(tmp_path: Path) -> None:

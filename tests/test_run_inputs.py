@@ -15,7 +15,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from helpers import skilang
+from helpers import PICK_WITH_A_PEG_TOOL, skilang
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -299,26 +299,6 @@ def test_require_fails_a_run_below_it_and_a_run_without_success_says_so() -> Non
     assert r.returncode == 0, r.stderr
     report = json.loads(r.stdout)
     assert report["successes"] == 1 and report["requirement"]["met"] is True
-
-
-PICK_WITH_A_PEG_TOOL = """use stdlib.manipulation
-world {
-    arm: Arm { start home, tool "peg" }
-    home: Pose { joints (0, 0.2652, 0, -1.5307, 0, 1.3456, 0) rad }
-    tray: Tray { pose (0.45, -0.2, 0.3) m, size (300, 80, 20) mm }
-    a: Pose { relative_to tray, offset (-0.08, 0, 0) m }
-    b: Pose { relative_to tray, offset (0.08, 0, 0) m }
-    above_a: Pose { relative_to a, offset (0, 0, 0.15) m }
-    above_b: Pose { relative_to b, offset (0, 0, 0.15) m }
-    peg: Peg { radius 5 mm, length 60 mm }
-    at(arm, home)
-    hand_empty(arm)
-    object_at(peg, a)
-    approach_of(above_a, peg)
-    approach_of(above_b, b)
-}
-goal object_at(peg, b), hand_empty(arm)
-"""
 
 
 def test_a_peg_tool_without_a_held_peg_is_named_as_such(tmp_path: Path) -> None:
