@@ -52,10 +52,14 @@ def _task_file(task: str) -> str:
 
 
 def _run(task: str, learner: str, seed: int, out: Path, args: argparse.Namespace, w: int) -> None:
-    """The run of `learner` (learned unless its directory holds a finished one)."""
+    """The run of `learner` (learned unless its directory holds a finished one; an
+    interrupted one is resumed, to the same evaluations it would have made at once)."""
     if (out / "summary.json").exists():
         return
     budget = args.evaluations * w
+    if (out / "run.json").exists():
+        learn(resume=out, workers=args.workers)
+        return
     common: dict[str, Any] = {
         "worlds": w,
         "workers": args.workers,

@@ -38,7 +38,8 @@ RACE = Race(rate=0.9, most=10, stage=3)
         ("ssf", 0),  # 2 of 3: the Wilson interval's upper end is 86 %
         ("ssff", 0),  # at most 8 of 10 now
         ("sssssss", 3),
-        ("sssssssf", 2),  # 9 of 10 still possible; the last stage is cut at N
+        ("sssssssss", 1),  # the last stage is cut at N
+        ("sssssssf", 0),  # 9 of 10 would not show 90 %: a 90 % race of 10 needs all 10
         ("ssssssssss", 0),  # all N run
     ],
 )
@@ -46,13 +47,14 @@ def test_a_race_goes_on_while_the_requirement_is_open(worlds: str, more: int) ->
     assert RACE.more(_ev(worlds), [0.0, 0.0], NONE) == more
 
 
-def test_a_race_at_a_lower_rate_tolerates_failures() -> None:
-    race = Race(rate=0.7, most=10, stage=3)
+def test_a_race_at_a_lower_rate_or_over_more_worlds_tolerates_failures() -> None:
+    race = Race(rate=0.7, most=20, stage=3)
     assert race.more(_ev("ssf"), [0.0, 0.0], NONE) == 3
     assert race.more(_ev("ssff"), [0.0, 0.0], NONE) == 3  # Wilson [28, 72] %
     assert race.more(_ev("sssfff"), [0.0, 0.0], NONE) == 0  # Wilson [31, 69] %
-    assert race.more(_ev("ssssfff"), [0.0, 0.0], NONE) == 3  # 7 of 10 needs the 3 left
-    assert race.more(_ev("ssssffff"), [0.0, 0.0], NONE) == 0  # 6 of 10 at most
+    assert race.more(_ev("sssssssssfff"), [0.0, 0.0], NONE) == 3
+    assert race.more(_ev("sssssssssffff"), [0.0, 0.0], NONE) == 0  # 16 of 20 at most
+    assert Race(rate=0.9, most=30, stage=3).more(_ev("sssssssf"), [0.0, 0.0], NONE) == 3
 
 
 def test_a_race_stops_what_could_not_enter_the_front() -> None:
@@ -64,11 +66,19 @@ def test_a_race_stops_what_could_not_enter_the_front() -> None:
     assert dominated(np.array([np.nan, 0.0]), front) and not dominated(np.array([0.0]), NONE)
 
 
-def test_only_an_evaluation_that_ran_all_n_worlds_meets_a_raced_requirement() -> None:
+def test_only_n_worlds_that_show_the_rate_meet_a_raced_requirement() -> None:
     raced = Requirement(0.9, 10)
     assert not _ev("sssssssss").feasible(raced)  # 9 of 9, one world short of N
-    assert _ev("ssssssssss").feasible(raced) and _ev("sssssssssf").feasible(raced)
-    assert not _ev("ssssssssff").feasible(raced)
+    assert _ev("ssssssssss").feasible(raced)
+    assert not _ev("sssssssssf").feasible(raced)  # 90 %, Wilson (z = 1) from 77 %
+    assert _ev("sssssssf").feasible(0.85) and not _ev("sssssssf").feasible(Requirement(0.85, 8))
+    # where N of N cannot show the rate (N / (N + 1) below it), N of N is what it asks
+    assert _ev("sssss").feasible(Requirement(0.9, 5)) and _ev("sss").feasible(Requirement(1.0, 3))
+    assert not _ev("ssssf").feasible(Requirement(0.8, 5))  # 80 % of 5: Wilson from 58 %
+    # with worlds to show it, a failure or two: 24 of 25 at 90 %, 28 of 30 at 85 %
+    assert _ev("s" * 24 + "f").feasible(Requirement(0.9, 25))
+    assert _ev("s" * 28 + "ff").feasible(Requirement(0.85, 30))
+    assert not _ev("s" * 23 + "ff").feasible(Requirement(0.9, 25))
     assert _ev("sss").feasible(0.9) and _ev("sss").feasible(Requirement(0.9))  # not raced
     assert _ev("sss").violation(raced) == pytest.approx(-0.1)  # what the optimiser is told
 

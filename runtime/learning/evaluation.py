@@ -22,6 +22,7 @@ from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import Rates, run_episode
 from skilang.runtime.learning.objectives import episode_objectives, mean_objectives
 from skilang.runtime.learning.space import Params
+from skilang.runtime.learning.wilson import RACE_Z, wilson_interval
 from skilang.runtime.world import StartSet, WorldError, sample_world
 from skilang.scenario import Scenario
 
@@ -123,12 +124,14 @@ class Evaluation:
 
     def feasible(self, required: Requirement | float | None) -> bool:
         """Whether the evaluation meets the run's success requirement (always, without one):
-        its success rate, and under a race its worlds too (it ran all N: `Requirement`)."""
-        violation = self.violation(required)
-        if violation is None:
+        its success rate, or under a race the confidence its N worlds give (`Requirement`)."""
+        if required is None:
             return True
-        raced = not isinstance(required, Requirement) or len(self.worlds) >= required.worlds
-        return violation <= 0.0 and raced
+        if self.error:
+            return False
+        if isinstance(required, Requirement):
+            return required.met(self.successes, len(self.worlds))
+        return self.success_rate >= required
 
 
 @dataclass(frozen=True)
@@ -140,6 +143,20 @@ class Requirement:
 
     rate: float
     worlds: int = 1
+
+    def met(self, successes: int, n: int) -> bool:
+        """Whether `successes` of `n` worlds meet it. Unraced: the success rate is at `rate`.
+        Raced: all N worlds ran and the lower end of the rate's Wilson interval at RACE_Z
+        (84 %, one-sided) is at `rate`, or, where N worlds cannot show that much (N of N
+        has a lower end of N / (N + 1): below 90 % up to N = 8), at what N of N shows. A
+        rate of N worlds alone lets luck in: 14 of 15 is 93 %, and the 14-of-15 fronts of
+        tasks/tight_peg.sk validated at 71-87 % (docs/learning.md)."""
+        if self.worlds <= 1:
+            return n > 0 and successes / n >= self.rate
+        if n < self.worlds:
+            return False
+        bar = min(self.rate, wilson_interval(self.worlds, self.worlds, RACE_Z)[0])
+        return wilson_interval(successes, n, RACE_Z)[0] >= bar - 1e-12
 
 
 def required_rate(required: Requirement | float | None) -> float | None:

@@ -6,16 +6,18 @@ evaluation its worlds in stages, as intensification does in SMAC3 and racing in 
 world first, then `worlds` (W) at a time, up to N. After each stage the race stops
 
 - when the requirement can no longer be met: even if every one of the N worlds left
-  succeeded the rate would stay below it;
+  succeeded, the N worlds would not meet it (`evaluation.Requirement.met`: the lower end of
+  the rate's Wilson interval at RACE_Z at the rate; under a 90 % requirement and N < 25, a
+  single failure);
 - when it is unlikely to be met: the upper end of the success rate's Wilson interval at
   `RACE_Z` is below the required rate (one failure in the first world stops a 90 % race);
 - when the evaluation could not enter the front anyway: its objectives, as measured so far,
   are dominated by the front of the evaluations before it;
 
-and otherwise goes on until N. Only an evaluation that ran all N worlds with a success rate
-at the requirement counts as meeting it (`evaluation.Requirement`): the front holds only
-those. Every decision reads the evaluation's own worlds and the evaluations recorded before
-it, so a race is as deterministic as the loop that runs it.
+and otherwise goes on until N. Only an evaluation whose N worlds meet the requirement counts
+as meeting it: the front holds only those. Every decision reads the evaluation's own worlds
+and the evaluations recorded before it, so a race is as deterministic as the loop that runs
+it.
 """
 
 from __future__ import annotations
@@ -24,12 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skilang.runtime.learning.evaluation import Evaluation
-from skilang.runtime.learning.wilson import wilson_interval
-
-#: The normal quantile of the one-sided bound that stops a race early (84 %): a race stops
-#: what is unlikely, not merely uncertain; what it lets through, N worlds still judge.
-RACE_Z = 1.0
+from skilang.runtime.learning.evaluation import Evaluation, Requirement
+from skilang.runtime.learning.wilson import RACE_Z, wilson_interval
 
 
 @dataclass(frozen=True)
@@ -52,8 +50,8 @@ class Race:
         n, successes = len(ev.worlds), ev.successes
         if ev.error or losses is None or n >= self.most:
             return 0
-        if (successes + self.most - n) / self.most < self.rate:  # cannot meet it any more
-            return 0
+        if not Requirement(self.rate, self.most).met(successes + self.most - n, self.most):
+            return 0  # cannot meet it any more
         if wilson_interval(successes, n, self.z)[1] < self.rate:  # unlikely to meet it
             return 0
         if dominated(np.asarray(losses, dtype=float), front):

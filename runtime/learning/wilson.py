@@ -7,6 +7,9 @@ import math
 
 #: The 97.5 % quantile of the standard normal: the z of a two-sided 95 % interval.
 Z95 = 1.959963984540054
+#: The 84 % quantile (one-sided): the z at which a race over worlds judges a success
+#: requirement (runtime/learning/race.py), both what it stops and what it admits to the front.
+RACE_Z = 1.0
 
 
 def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
