@@ -116,6 +116,10 @@ def test_budget_bench(tmp_path: Path) -> None:
         "--race 3 --validate 2 --episode 2 --optimizer random --workers 1"
     )
     _bench(f"{command} --out", tmp_path)
+    # a run the benchmark was killed in is resumed, not refused for its existing folder
+    (tmp_path / "peg_in_hole" / "plain-0" / "summary.json").unlink()
+    _bench(f"{command} --out", tmp_path)
+    assert (tmp_path / "peg_in_hole" / "plain-0" / "summary.json").exists()
     out = _bench(f"{command} --report --out", tmp_path)
     assert "peg_in_hole" in out and "raced" in out
 
