@@ -9,7 +9,7 @@ import pytest
 
 from skilang.compiler import compile_file
 from skilang.model import Objective
-from skilang.runtime.learning.evaluation import Evaluation, WorldOutcome
+from skilang.runtime.learning.evaluation import Evaluation, Requirement, WorldOutcome
 from skilang.runtime.learning.records import RunDirectory, RunDirectoryError
 from skilang.runtime.learning.space import SearchSpace
 from skilang.runtime.learning.summary import front_of, summary_dict
@@ -64,6 +64,20 @@ def test_the_front_holds_only_feasible_evaluations() -> None:
     summary = summary_dict(evs, OBJECTIVES, strict, {}, {})
     assert summary["requirement"] == {"success_at_least": 0.9, "feasible_evaluations": 0}
     assert [c["id"] for c in summary["closest"]] == [3, 0] and summary["front"] == []
+    assert summary["closest"][0]["successes"] == 3 and summary["closest"][0]["worlds"] == 4
+
+
+def test_the_closest_are_ranked_by_what_their_worlds_show() -> None:
+    """Under a race evaluations run different numbers of worlds: one the budget cut short at
+    1 of 1 (100 %) shows less than 9 of 10 does."""
+
+    def raced(i: int, outcomes: str) -> Evaluation:
+        worlds = [WorldOutcome(i * 10 + w, "x", c == "s", {}, 1.0) for w, c in enumerate(outcomes)]
+        return Evaluation(i, {}, {"insertion": 1.0, "force": 1.0}, worlds, 0.1, 1.0)
+
+    evs = [raced(0, "s"), raced(1, "sssssssssf"), raced(2, "sss"), raced(3, "f")]
+    front = front_of(evs, OBJECTIVES, required=Requirement(0.9, 10))
+    assert front.evaluations == [] and [e.id for e in front.closest] == [1, 2, 0, 3]
 
 
 @pytest.fixture(scope="module")

@@ -257,6 +257,14 @@ def test_pareto_and_the_closest_list_show_the_task_s_units(tmp_path: Path) -> No
     (tmp_path / "summary.json").write_text(json.dumps(summary))
     r = skilang("pareto", str(tmp_path))
     assert r.returncode == 0 and "the closest:" in r.stdout and shown in r.stdout, r.stdout
+    # a raced run's: how many of how many worlds, and that its N worlds must show it
+    raced = {**closest, "success_rate": 0.9, "successes": 9, "worlds": 10, "interval": [0.6, 1]}
+    racing = {**requirement, "raced_worlds": 15}
+    (tmp_path / "summary.json").write_text(
+        json.dumps({**summary, "requirement": racing, "closest": [raced]})
+    )
+    r = skilang("pareto", str(tmp_path))
+    assert "success 90 % (9 of 10)" in r.stdout and "15 worlds must show it" in r.stdout, r.stdout
     # a task file that is gone: the summary's SI numbers, as before
     summary["settings"] = {"task_file": str(tmp_path / "gone.sk")}
     (tmp_path / "summary.json").write_text(json.dumps(summary))

@@ -224,9 +224,21 @@ def _print_front(
             print(f"  no evaluation met {need}; the closest:", file=out)
             for item in summary.get("closest", []):
                 params = _parameters_text(item["params"], domains)
+                # older summaries hold the rate alone
+                counted = (
+                    f" ({item['successes']} of {item['worlds']})"
+                    if item.get("worlds") is not None
+                    else ""
+                )
                 print(
-                    f"    eval {item['id']:<4} success {item['success_rate'] * 100:.0f} %  "
-                    f"{params}",
+                    f"    eval {item['id']:<4} success {item['success_rate'] * 100:.0f} %"
+                    f"{counted}  {params}",
+                    file=out,
+                )
+            if requirement.get("raced_worlds") is not None:
+                print(
+                    f"  (raced: an evaluation's {requirement['raced_worlds']} worlds must show "
+                    "it; a larger `episodes` budget races more of them to the end)",
                     file=out,
                 )
     limits = _limits_text(summary.get("settings", {}).get("limits", []))

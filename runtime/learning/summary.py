@@ -20,7 +20,7 @@ from skilang.fileio import atomic_write
 from skilang.model import Objective
 from skilang.runtime.learning.evaluation import Evaluation, Requirement, required_rate
 from skilang.runtime.learning.pareto import hypervolume, pareto_indices, reference_point
-from skilang.runtime.learning.wilson import wilson_interval
+from skilang.runtime.learning.wilson import RACE_Z, wilson_interval
 
 
 def losses_of(ev: Evaluation, objectives: list[Objective]) -> list[float]:
@@ -76,8 +76,12 @@ def front_of(
     hv = hypervolume(losses[idx], ref) if idx else 0.0
     closest: list[Evaluation] = []
     if not ok and evaluations:
-        usable = [e for e in evaluations if not e.error]
-        closest = sorted(usable, key=lambda e: (-e.success_rate, e.id))[:CLOSEST]
+        usable = [e for e in evaluations if not e.error and e.worlds]
+        # by what their worlds show, not their rate: under a race, 1 of 1 (a race the budget
+        # cut short) is 100 % and says less than 9 of 10
+        closest = sorted(
+            usable, key=lambda e: (-wilson_interval(e.successes, len(e.worlds), RACE_Z)[0], e.id)
+        )[:CLOSEST]
     return Front(members, ref, hv, required, len(ok), closest)
 
 
@@ -178,7 +182,13 @@ def summary_dict(
         ],
         "requirement": _requirement(front),
         "closest": [
-            {"id": e.id, "params": e.params, "success_rate": e.success_rate} for e in front.closest
+            {
+                "id": e.id,
+                "params": e.params,
+                "success_rate": e.success_rate,
+                **success_record(e),
+            }
+            for e in front.closest
         ],
         "hypervolume": front.hypervolume,
         "hypervolume_reference_losses": [float(x) for x in front.reference],

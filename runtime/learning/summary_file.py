@@ -55,6 +55,9 @@ class _Closest(BaseModel):
     id: Annotated[StrictInt, Field(ge=0)]
     params: dict[StrictStr, StrictInt | Finite | StrictStr]
     success_rate: Annotated[float, Field(ge=0.0, le=1.0, strict=True)]
+    successes: Annotated[StrictInt, Field(ge=0)] | None = None  # older summaries: none
+    worlds: Annotated[StrictInt, Field(ge=0)] | None = None
+    interval: tuple[Fraction, Fraction] | None = None
 
 
 class _Summary(BaseModel):
