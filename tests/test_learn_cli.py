@@ -358,3 +358,24 @@ def test_the_learn_blocks_options_of_an_overridden_optimiser_are_not_stored(
     ) in r.stderr.splitlines()
     settings = json.loads((out / "run.json").read_text())
     assert settings["optimizer"] == "random" and settings["options"] == {"initial_samples": 60}
+
+
+def test_a_front_its_worlds_cannot_show_says_so() -> None:
+    """3 of 3 worlds at `require success >= 90 %` is luck (Wilson lower end 75 %): the front
+    says so and what to do; 15 of 15 shows it and gets no note, nor does an older summary."""
+    import io
+
+    from skilang.runtime.learning.cli import _print_front
+
+    requirement = {"success_at_least": 0.9, "feasible_evaluations": 1}
+
+    def shown(**counts: int) -> str:
+        item = {**_summary()["front"][0], **counts}  # type: ignore[index]
+        out = io.StringIO()
+        _print_front({**_summary([item]), "requirement": requirement}, out)
+        return out.getvalue()
+
+    lucky = shown(successes=3, worlds=3)
+    assert "note: 3 of 3 worlds cannot show 90 % (Wilson lower end 75 %)" in lucky, lucky
+    assert "skilang validate" in lucky and "race 15" in lucky
+    assert "note:" not in shown(successes=15, worlds=15) and "note:" not in shown()
