@@ -168,7 +168,8 @@ def cli_in_process(argv: list[str]) -> tuple[int, str]:
     return code, err.getvalue()
 
 
-#: A pick-and-place task whose arm has a peg tool and holds nothing (W109: no holding fact).
+#: A pick-and-place task whose arm has a peg tool and holds nothing (W109: no holding fact);
+#: with `tool "gripper"` it moves the peg (tests/test_manipulation.py).
 PICK_WITH_A_PEG_TOOL = """use stdlib.manipulation
 world {
     arm: Arm { start home, tool "peg" }

@@ -9,7 +9,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from helpers import ROOT, SEARCH, skilang
+from helpers import PICK_WITH_A_PEG_TOOL, ROOT, SEARCH, skilang
 
 from skilang.compiler import CompileResult, compile_file
 from skilang.runtime.control_adapter import make_controller
@@ -60,25 +60,10 @@ def test_a_grasped_peg_does_not_slip_under_the_largest_force(
     assert len(rel) > 100 and moved.max() < 0.001
 
 
-PICK_PLACE = """use stdlib.manipulation
-world {
-    iiwa: Robot { model "iiwa14" }
-    arm: Arm { robot iiwa, start home, tool "gripper" }
-    home: Pose { joints (0, 0.2652, 0, -1.5307, 0, 1.3456, 0) rad }
-    tray: Tray { pose (0.45, -0.2, 0.2) m, size (300, 80, 20) mm }
-    a: Pose { relative_to tray, offset (-0.08, 0, 0) m }
-    b: Pose { relative_to tray, offset (0.08, 0, 0) m }
-    above_a: Pose { relative_to a, offset (0, 0, 0.15) m }
-    above_b: Pose { relative_to b, offset (0, 0, 0.15) m }
-    peg: Peg { radius 5 mm, length 60 mm }
-    at(arm, home)
-    hand_empty(arm)
-    object_at(peg, a)
-    approach_of(above_a, peg)
-    approach_of(above_b, b)
-}
-goal object_at(peg, b), hand_empty(arm)
-"""
+#: helpers' pick-and-place task with a gripper, its tray 0.1 m lower
+PICK_PLACE = PICK_WITH_A_PEG_TOOL.replace('tool "peg"', 'tool "gripper"').replace(
+    "(0.45, -0.2, 0.3) m", "(0.45, -0.2, 0.2) m"
+)
 
 
 def test_pick_and_place_move_a_peg_between_slots(tmp_path: Path) -> None:

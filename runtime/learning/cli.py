@@ -268,16 +268,16 @@ def _luck_note(front: list[dict[str, Any]], requirement: dict[str, Any], out: An
     """Says so when no front member's worlds show the required rate (the Wilson lower end at
     z = 1 below it: 3 of 3 is 75 %), which at an operator's budget is luck: such fronts
     validated at 18-87 % (docs/learning.md, "Measured at an operator's budget")."""
-    from skilang.runtime.learning.wilson import RACE_Z, wilson_interval
+    from skilang.runtime.learning.wilson import shown_rate
 
     rate = requirement["success_at_least"]
-    counted = [(m["successes"], m["worlds"]) for m in front if m.get("worlds")]
-    if not counted or len(counted) < len(front):  # an older summary: no counts to judge by
+    if not all(m.get("worlds") for m in front):  # an older summary: no counts to judge by
         return
-    if any(wilson_interval(k, n, RACE_Z)[0] >= rate for k, n in counted):
+    low, k, n = max(
+        (shown_rate(m["successes"], m["worlds"]), m["successes"], m["worlds"]) for m in front
+    )
+    if low >= rate:
         return
-    k, n = max(counted, key=lambda c: wilson_interval(c[0], c[1], RACE_Z)[0])
-    low = wilson_interval(k, n, RACE_Z)[0]
     print(
         f"  note: {k} of {n} worlds cannot show {rate * 100:g} % (Wilson lower end "
         f"{low * 100:.0f} %): check the front on fresh worlds (`skilang validate`), or race "

@@ -22,7 +22,7 @@ from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import Rates, run_episode
 from skilang.runtime.learning.objectives import episode_objectives, mean_objectives
 from skilang.runtime.learning.space import Params
-from skilang.runtime.learning.wilson import RACE_Z, wilson_interval
+from skilang.runtime.learning.wilson import shown_rate
 from skilang.runtime.world import StartSet, WorldError, sample_world
 from skilang.scenario import Scenario
 
@@ -155,8 +155,8 @@ class Requirement:
             return n > 0 and successes / n >= self.rate
         if n < self.worlds:
             return False
-        bar = min(self.rate, wilson_interval(self.worlds, self.worlds, RACE_Z)[0])
-        return wilson_interval(successes, n, RACE_Z)[0] >= bar - 1e-12
+        bar = min(self.rate, shown_rate(self.worlds, self.worlds))
+        return shown_rate(successes, n) >= bar - 1e-12
 
 
 def required_rate(required: Requirement | float | None) -> float | None:

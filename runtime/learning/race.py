@@ -38,7 +38,6 @@ class Race:
     rate: float
     most: int
     stage: int
-    z: float = RACE_Z
 
     #: the worlds an evaluation's race starts with
     first: int = 1
@@ -52,7 +51,7 @@ class Race:
             return 0
         if not Requirement(self.rate, self.most).met(successes + self.most - n, self.most):
             return 0  # cannot meet it any more
-        if wilson_interval(successes, n, self.z)[1] < self.rate:  # unlikely to meet it
+        if wilson_interval(successes, n, RACE_Z)[1] < self.rate:  # unlikely to meet it
             return 0
         if dominated(np.asarray(losses, dtype=float), front):
             return 0

@@ -20,7 +20,7 @@ from skilang.fileio import atomic_write
 from skilang.model import Objective
 from skilang.runtime.learning.evaluation import Evaluation, Requirement, required_rate
 from skilang.runtime.learning.pareto import hypervolume, pareto_indices, reference_point
-from skilang.runtime.learning.wilson import RACE_Z, wilson_interval
+from skilang.runtime.learning.wilson import shown_rate, wilson_interval
 
 
 def losses_of(ev: Evaluation, objectives: list[Objective]) -> list[float]:
@@ -79,9 +79,8 @@ def front_of(
         usable = [e for e in evaluations if not e.error and e.worlds]
         # by what their worlds show, not their rate: under a race, 1 of 1 (a race the budget
         # cut short) is 100 % and says less than 9 of 10
-        closest = sorted(
-            usable, key=lambda e: (-wilson_interval(e.successes, len(e.worlds), RACE_Z)[0], e.id)
-        )[:CLOSEST]
+        closest = sorted(usable, key=lambda e: (-shown_rate(e.successes, len(e.worlds)), e.id))
+        closest = closest[:CLOSEST]
     return Front(members, ref, hv, required, len(ok), closest)
 
 

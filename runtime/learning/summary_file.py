@@ -32,16 +32,21 @@ class _Objective(BaseModel):
     direction: StrictStr
 
 
-class _Solution(BaseModel):
-    rank: Annotated[StrictInt, Field(ge=0)]
+class _Counted(BaseModel):
+    """An evaluation as summary.json names it: its success rate, and its successes of worlds
+    and the rate's 95 % Wilson interval (summary.success_record; older summaries: none)."""
+
     id: Annotated[StrictInt, Field(ge=0)]
     params: dict[StrictStr, StrictInt | Finite | StrictStr]
-    objectives: dict[StrictStr, Finite | None]
     success_rate: Annotated[float, Field(ge=0.0, le=1.0, strict=True)]
-    # successes of worlds and the rate's 95 % Wilson interval (older summaries: none)
     successes: Annotated[StrictInt, Field(ge=0)] | None = None
     worlds: Annotated[StrictInt, Field(ge=0)] | None = None
     interval: tuple[Fraction, Fraction] | None = None
+
+
+class _Solution(_Counted):
+    rank: Annotated[StrictInt, Field(ge=0)]
+    objectives: dict[StrictStr, Finite | None]
 
 
 class _Requirement(BaseModel):
@@ -51,15 +56,6 @@ class _Requirement(BaseModel):
     raced_worlds: Annotated[StrictInt, Field(ge=2)] | None = None
 
 
-class _Closest(BaseModel):
-    id: Annotated[StrictInt, Field(ge=0)]
-    params: dict[StrictStr, StrictInt | Finite | StrictStr]
-    success_rate: Annotated[float, Field(ge=0.0, le=1.0, strict=True)]
-    successes: Annotated[StrictInt, Field(ge=0)] | None = None  # older summaries: none
-    worlds: Annotated[StrictInt, Field(ge=0)] | None = None
-    interval: tuple[Fraction, Fraction] | None = None
-
-
 class _Summary(BaseModel):
     """What `pareto` and `--policy` read of summary.json (summary.summary_dict writes it)."""
 
@@ -67,7 +63,7 @@ class _Summary(BaseModel):
     objectives: list[_Objective]
     front: list[_Solution]
     requirement: _Requirement | None = None
-    closest: list[_Closest] = []
+    closest: list[_Counted] = []
 
 
 def read_summary(folder: Path) -> dict[str, Any]:

@@ -32,3 +32,10 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     low = 0.0 if successes == 0 else max(0.0, centre - half)
     high = 1.0 if successes == n else min(1.0, centre + half)
     return low, high
+
+
+def shown_rate(successes: int, n: int) -> float:
+    """The success rate `successes` of `n` worlds show: the lower end of its Wilson interval
+    at RACE_Z (3 of 3: 75 %, 15 of 15: 94 %), what a race admits by and the closest are
+    ranked by."""
+    return wilson_interval(successes, n, RACE_Z)[0]
