@@ -6,11 +6,12 @@
 For every task and seed, two runs with the same episode budget, `--evaluations` x the task's
 worlds W (its learn block's `worlds`, or `--worlds`):
 
-- `plain`: `--evaluations` evaluations of W worlds each (the learner as it was);
-- `raced`: `race N` (runtime/learning/race.py; N = `--race`, 0: 2W + 1) over a budget of
-  `--evaluations` x W episodes;
+- `plain`: `--evaluations` evaluations of W worlds each (`race off`: the learner as it was);
+- `raced`: `race N` (runtime/learning/race.py; N = `--race`, 0: the default,
+  skilang.model.DEFAULT_RACE) over a budget of `--evaluations` x W episodes;
 - `random` (only when asked for in `--learners`): random search, `--random-factor` times
-  `--evaluations` evaluations of W worlds, the yardstick the optimiser must beat with fewer.
+  `--evaluations` evaluations of W worlds (not raced), the yardstick the optimiser must beat
+  with fewer.
 
 Then every front solution of every run is validated on `--validate` fresh worlds from the
 known starts (`skilang validate`, its seed derived from the run's: the same fresh worlds for
@@ -35,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from skilang.compiler import compile_file
+from skilang.model import DEFAULT_RACE
 from skilang.runtime.learning.loop import learn
 from skilang.runtime.learning.pareto import hypervolume, reference_point
 from skilang.runtime.learning.records import RunDirectory
@@ -68,14 +70,13 @@ def _run(task: str, learner: str, seed: int, out: Path, args: argparse.Namespace
         "episode_s": args.episode or None,
     }
     if learner == "plain":
-        learn(_task_file(task), out=out, evaluations=args.evaluations, **common)
+        learn(_task_file(task), out=out, evaluations=args.evaluations, race="off", **common)
     elif learner == "random":
         common["optimizer"] = "random"
-        learn(
-            _task_file(task), out=out, evaluations=args.evaluations * args.random_factor, **common
-        )
+        evaluations = args.evaluations * args.random_factor
+        learn(_task_file(task), out=out, evaluations=evaluations, race="off", **common)
     else:
-        race = args.race or 2 * w + 1
+        race = args.race or DEFAULT_RACE
         learn(_task_file(task), out=out, evaluations=budget, race=race, episodes=budget, **common)
 
 

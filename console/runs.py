@@ -70,7 +70,7 @@ def status_of(folder: Path, settings: RunSettings | None, recorded: int) -> dict
     pid = processes.starting_pid(folder)
     if pid is not None:
         return {"state": "starting", "pid": pid}
-    if settings is not None and recorded >= settings.evaluations:
+    if settings is not None and settings.budget_spent(recorded):
         return {"state": "done", "pid": None}
     if settings is None and processes.launch_record(folder) is not None:
         return {"state": "failed", "pid": None, "log": processes.log_tail(folder)}

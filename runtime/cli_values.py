@@ -22,7 +22,7 @@ import os
 import re
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from skilang.diagnostics import printable, shortened
 from skilang.fileio import check_output
@@ -81,8 +81,11 @@ def worlds(text: str) -> int:
     return _count(text, LEARN_SETTINGS["worlds"])
 
 
-def race(text: str) -> int:
-    """The most worlds a raced evaluation gets (the learn block's `race`): a whole number >= 2."""
+def race(text: str) -> int | Literal["off"]:
+    """The most worlds a raced evaluation gets (the learn block's `race`): a whole number >= 2,
+    or `off` (every evaluation gets its worlds)."""
+    if text.strip() == "off":
+        return "off"
     return _count(text, LEARN_SETTINGS["race"])
 
 

@@ -343,6 +343,12 @@ class Limit(Frozen):
         return f"{self.measure} <= {shown:.6g} {self.unit}"
 
 
+#: The worlds a run with a success requirement races its evaluations over when its learn block
+#: says nothing (`race N`, `race off`): chosen by measurement (docs/learning.md, "Measured at an
+#: operator's budget": 15 worlds must all succeed to show 90 %, where 3 of 3 show 75 %).
+DEFAULT_RACE = 15
+
+
 class LearnSpec(Frozen):
     """The learn block's settings; these defaults are the one source of the defaults
     (skilang.schema's LEARN_SETTINGS and the runtime read them from here)."""
@@ -351,18 +357,18 @@ class LearnSpec(Frozen):
     worlds: int = 1
     episode_s: float = 10.0
     seed: int = 0
-    race: int | None = Field(
+    race: Annotated[int, Field(ge=2)] | Literal["off"] | None = Field(
         default=None,
-        ge=2,
         description="`race N`: race every evaluation over up to N worlds (one first, then "
-        "`worlds` at a time) until the success requirement is decided; None: every evaluation "
-        "gets `worlds`",
+        "`worlds` at a time) until the success requirement is decided; `race off`: every "
+        "evaluation gets `worlds`; None (unset): `race DEFAULT_RACE` under a success "
+        "requirement when `worlds` is below it (`raced_over`)",
     )
     episodes: int | None = Field(
         default=None,
         ge=1,
         description="`episodes N`: the run's budget in episodes (the run also stops at "
-        "`evaluations`); None: `evaluations` alone",
+        "`evaluations`); None: `evaluations` alone, or, raced, `evaluations` x `worlds`",
     )
     optimizer: OptimizerSpec = OptimizerSpec(name="default")
     objectives: list[Objective] = []
@@ -378,6 +384,30 @@ class LearnSpec(Frozen):
         description="`require MEASURE <= BOUND`: per-episode upper bounds; an episode over one "
         "fails (and counts so for the success rate)",
     )
+
+
+def raced_over(
+    race: int | Literal["off"] | None, require_success: float | None, worlds: int
+) -> int | None:
+    """The most worlds a run's evaluations are raced over (None: not raced): `race N` as
+    stated, none for `race off` or without a success requirement (nothing to decide), and
+    DEFAULT_RACE when unset and `worlds` is below it."""
+    if race == "off" or require_success is None:
+        return None
+    if race is None:
+        return DEFAULT_RACE if worlds < DEFAULT_RACE else None
+    return race
+
+
+def raced_budget(
+    evaluations: int, worlds: int, race: int | None, episodes: int | None
+) -> tuple[int, int | None]:
+    """The run's (evaluations, episodes) budget. A raced run without an episode budget gets
+    `evaluations` evaluations' worth of episodes (`evaluations` x `worlds`), and as many
+    evaluations as they pay for: an evaluation its race stops after one world costs one."""
+    if race is None or episodes is not None:
+        return evaluations, episodes
+    return evaluations * worlds, evaluations * worlds
 
 
 # ---- the task -----------------------------------------------------------------------------

@@ -9,6 +9,8 @@ document is self-contained, the plan and the resolved task model.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
 from skilang.model import (
@@ -50,8 +52,9 @@ class Budget(_Model):
     worlds: int
     episode_s: float
     seed: int
-    #: `race N` (worlds per evaluation at most) and `episodes N` (the run's episodes); None: unset
-    race: int | None = None
+    #: `race N` (worlds per evaluation at most; "off": not raced) and `episodes N` (the run's
+    #: episodes); None: unset (skilang.model.raced_over and raced_budget say what a run makes of it)
+    race: int | Literal["off"] | None = None
     episodes: int | None = None
 
 

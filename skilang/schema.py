@@ -21,7 +21,7 @@ from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
-from skilang.model import Bounds, LearnSpec
+from skilang.model import DEFAULT_RACE, Bounds, LearnSpec
 from skilang.plugins import (
     OPTIMIZER_PLUGINS,
     REWARD_PLUGINS,
@@ -320,9 +320,11 @@ LEARN_SETTINGS: dict[str, ArgSpec] = {
     "race": ArgSpec(
         "int",
         _DEFAULTS.race,
+        choices=("off",),
         minimum=2,
         maximum=MAX_COUNT,
-        doc="race each evaluation over up to N worlds until the success requirement is decided",
+        doc="race each evaluation over up to N worlds until the success requirement is decided "
+        f"(unset: {DEFAULT_RACE} under a success requirement; `off`: not raced)",
     ),
     "episodes": ArgSpec(
         "int",

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from skilang.model import DEFAULT_RACE, raced_budget, raced_over
 from skilang.runtime.learning.evaluation import Evaluation, Requirement, WorldOutcome
 from skilang.runtime.learning.race import Race, dominated
 
@@ -147,3 +148,71 @@ def test_a_race_needs_a_requirement_and_more_worlds_than_w(tmp_path: Path) -> No
     with pytest.raises(LearnError, match="a race decides a success requirement"):
         learn(str(tmp_path / "free.sk"), out=tmp_path / "b", worlds=3, race=9)
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+@pytest.mark.parametrize(
+    ("race", "required", "worlds", "raced"),
+    [
+        (None, 0.9, 3, DEFAULT_RACE),  # unset under a requirement: the default race
+        (None, 0.9, DEFAULT_RACE, None),  # as many worlds as the race: nothing to race
+        (None, None, 3, None),  # no requirement: nothing to decide
+        ("off", 0.9, 3, None),
+        (9, 0.9, 3, 9),
+    ],
+)
+def test_a_run_with_a_success_requirement_races_unless_told_not_to(
+    race: int | str | None, required: float | None, worlds: int, raced: int | None
+) -> None:
+    assert raced_over(race, required, worlds) == raced  # type: ignore[arg-type]
+
+
+def test_a_raced_run_gets_its_evaluations_worth_of_episodes() -> None:
+    assert raced_budget(60, 3, 15, None) == (180, 180)  # as many evaluations as they pay for
+    assert raced_budget(60, 3, 15, 100) == (60, 100)  # a stated budget is kept
+    assert raced_budget(60, 3, None, None) == (60, None)  # unraced: evaluations alone
+
+
+def test_race_off_and_the_default_in_the_learn_block() -> None:
+    from skilang.compiler import compile_file
+
+    text = Path(PEG).read_text()
+    assert "race" not in text  # the peg task races by default
+    unset = compile_file(PEG, text)
+    assert unset.scenario is not None and unset.scenario.budget.race is None
+    off = compile_file(PEG, text.replace("learn {", "learn {\n    race off", 1))
+    assert off.scenario is not None and off.scenario.budget.race == "off"
+    bad = compile_file(PEG, text.replace("learn {", "learn {\n    race never", 1))
+    assert bad.scenario is None
+    assert [(d.code, d.message) for d in bad.diagnostics if d.severity == "error"] == [
+        ("E705", "learn setting 'race' takes a number or off")
+    ]
+
+
+def test_race_off_on_the_command_line() -> None:
+    import argparse
+
+    from skilang.runtime import cli_values
+
+    assert cli_values.race("off") == "off" and cli_values.race("12") == 12
+    with pytest.raises(argparse.ArgumentTypeError):
+        cli_values.race("1")
+
+
+@pytest.mark.slow
+def test_a_run_races_by_default_over_its_evaluations_worth(tmp_path: Path) -> None:
+    """The peg task (`require success >= 90 %`, no `race`): 3 evaluations of 2 worlds are a
+    budget of 6 episodes, raced over DEFAULT_RACE worlds; `race off` runs 2 worlds each."""
+    import json
+
+    from skilang.runtime.learning.loop import learn
+
+    common = dict(worlds=2, evaluations=3, workers=1, optimizer="random", seed=1, episode_s=9.0)
+    result = learn(PEG, out=tmp_path / "raced", **common)  # type: ignore[arg-type]
+    settings = json.loads((tmp_path / "raced" / "run.json").read_text())
+    assert (settings["race"], settings["episodes"]) == (DEFAULT_RACE, 6)
+    spent = sum(len(ev.worlds) for ev in result.evaluations)
+    assert settings["spent"] == spent and spent <= 6
+    plain = learn(PEG, out=tmp_path / "plain", race="off", **common)  # type: ignore[arg-type]
+    settings = json.loads((tmp_path / "plain" / "run.json").read_text())
+    assert (settings["race"], settings["episodes"]) == (None, None)
+    assert [len(ev.worlds) for ev in plain.evaluations] == [2, 2, 2]

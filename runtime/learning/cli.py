@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from skilang.cli import long_running
+from skilang.model import DEFAULT_RACE
 from skilang.runtime import cli_values as values
 from skilang.schema import MAX_WORKERS, OPTIMIZERS
 
@@ -36,9 +37,10 @@ def register_learn(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--race",
         type=values.race,
-        metavar="N",
+        metavar="N|off",
         help="race every evaluation over up to N worlds (one, then W at a time) until the "
-        "success requirement is decided (docs/learning.md#racing)",
+        f"success requirement is decided (default {DEFAULT_RACE} under a success requirement; "
+        "off: every evaluation gets W; docs/learning.md#racing)",
     )
     p.add_argument(
         "--episodes",

@@ -25,13 +25,14 @@ class ProgressDisplay:
             TextColumn("learning"),
             BarColumn(bar_width=20),
             MofNCompleteColumn(),
+            TextColumn("{task.fields[unit]}"),
             TimeElapsedColumn(),
             TextColumn("{task.fields[eta]}"),
             TextColumn("{task.fields[info]}"),
             console=self.console,
             transient=False,
         )
-        self.task = self.progress.add_task("learn", total=None, eta="", info="starting")
+        self.task = self.progress.add_task("learn", total=None, unit="", eta="", info="starting")
 
     def start(self) -> None:
         self.progress.start()
@@ -49,6 +50,7 @@ class ProgressDisplay:
             self.task,
             total=p.budget,
             completed=p.done,
+            unit=p.unit,
             eta=_eta(p.eta_s),
             info=f"best {best}  front {p.front_size}{feasible}{last}",
         )

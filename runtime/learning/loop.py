@@ -28,7 +28,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import ValidationError
@@ -36,6 +36,7 @@ from pydantic import ValidationError
 from skilang.compiler import OUTPUT_FILES, CompileResult, compile_file, write_outputs
 from skilang.fileio import error_text
 from skilang.frontend import task_hash
+from skilang.model import raced_budget, raced_over
 from skilang.plugins import PluginError
 from skilang.runtime.learning.evaluation import (
     Evaluation,
@@ -93,6 +94,8 @@ class HopelessRun(LearnError):
 class Progress:
     """What a progress display shows after each evaluation."""
 
+    #: what is done of the budget, counted in `unit` ("evaluations", or "episodes" for a run
+    #: with an episode budget)
     done: int
     budget: int
     best: dict[str, float]
@@ -102,6 +105,7 @@ class Progress:
     last: Evaluation | None = None
     #: evaluations that met the success requirement so far (None: the run has none)
     feasible: int | None = None
+    unit: str = "evaluations"
 
 
 @dataclass
@@ -234,7 +238,7 @@ def learn(
     resume: Path | None = None,
     evaluations: int | None = None,
     worlds: int | None = None,
-    race: int | None = None,
+    race: int | Literal["off"] | None = None,
     episodes: int | None = None,
     workers: int | None = None,
     seed: int | None = None,
@@ -250,8 +254,11 @@ def learn(
 
     Values not given come from the task's learn block (a resumed run: from its run.json;
     `evaluations` and `episodes` may raise a resumed run's budget). `race` N races every
-    evaluation over up to N worlds (runtime/learning/race.py); `episodes` is a budget in
-    episodes: the run stops at whichever of it and `evaluations` comes first. `options`
+    evaluation over up to N worlds (runtime/learning/race.py; "off": none; unset: the
+    learn block's, by default skilang.model.DEFAULT_RACE under a success requirement);
+    `episodes` is a budget in episodes: the run stops at whichever of it and `evaluations`
+    comes first. A raced run without one gets `evaluations` evaluations' worth
+    (skilang.model.raced_budget). `options`
     override the optimiser's; each must be one the back end takes. `executor` "local"
     (default) or "ray" with the cluster's `address` (runtime/learning/executor.py); a resumed
     run keeps its own unless told otherwise.
@@ -275,14 +282,19 @@ def learn(
             lock = RunLock.acquire(run_path)
             settings = RunDirectory.read_settings(run_path)  # again: it must not move under us
             attempt = _Attempt(run_path, new=False)
-            if race is not None and race != settings.race:
+            if race is not None and (None if race == "off" else race) != settings.race:
                 raise LearnError(
                     f"--resume continues the run as it was raced ({settings.race or 'not raced'}"
                     "): drop --race"
                 )
             if evaluations is not None:
-                settings.evaluations = evaluations
-            if episodes is not None:
+                # raced without --episodes: E evaluations' worth of episodes, as a new run
+                settings.evaluations, worth = raced_budget(
+                    evaluations, settings.worlds, settings.race, episodes
+                )
+                if worth is not None:
+                    settings.episodes = worth
+            elif episodes is not None:
                 settings.episodes = episodes
             if executor is not None and executor != settings.executor:
                 settings.executor, settings.address = executor, None
@@ -299,22 +311,34 @@ def learn(
             name = resolve(optimizer or spec.optimizer.name)
             overridden = optimizer is not None and name != resolve(spec.optimizer.name)
             chosen = run_options(name, dict(spec.optimizer.options), options, overridden)
+            chosen_worlds = budget.worlds if worlds is None else worlds
+            raced = raced_over(
+                budget.race if race is None else race,
+                getattr(spec, "require_success", None),
+                chosen_worlds,
+            )
+            runs_for, episode_budget = raced_budget(
+                budget.evaluations if evaluations is None else evaluations,
+                chosen_worlds,
+                raced,
+                budget.episodes if episodes is None else episodes,
+            )
             try:
                 settings = RunSettings(
                     task_file=str(Path(task_file).resolve()),
                     optimizer=name,
                     options=chosen,
                     seed=budget.seed if seed is None else seed,
-                    evaluations=budget.evaluations if evaluations is None else evaluations,
-                    worlds=budget.worlds if worlds is None else worlds,
+                    evaluations=runs_for,
+                    worlds=chosen_worlds,
                     episode_s=budget.episode_s if episode_s is None else episode_s,
                     workers=workers or 0,  # 0 until the executor says how many it runs
                     created=datetime.now(UTC).isoformat(timespec="seconds"),
                     executor=executor or "local",
                     address=address,
                     require_success=getattr(spec, "require_success", None),
-                    race=budget.race if race is None else race,
-                    episodes=budget.episodes if episodes is None else episodes,
+                    race=raced,
+                    episodes=episode_budget,
                     limits=list(spec.limits),
                     task_hash=task_hash(compiled.check),
                 )
@@ -439,6 +463,7 @@ def _start(
         if warning is not None:
             print(f"warning: {warning}", file=sys.stderr)
         settings.recorded = len(previous)
+        settings.spent = sum(len(ev.worlds) for ev, _ in previous)
         try:
             if not resumed:
                 write_outputs(compiled, run_path)
@@ -489,6 +514,7 @@ class _Loop:
             else Race(required, settings.race, settings.worlds)
         )
         self.episodes = sum(len(ev.worlds) for ev in self.evaluations)  # recorded so far
+        self.resumed_episodes = self.episodes
         with self._optimizer_step("observe"):
             for ev in self.evaluations:  # the optimiser learns what was done before, in id order
                 self.opt.observe(ev.params, self._losses(ev), self._violation(ev))
@@ -532,7 +558,7 @@ class _Loop:
                 while (
                     len(inflight) < window
                     and len(self.evaluations) + len(inflight) < budget
-                    and self._episodes_left(len(inflight)) >= (first or self.settings.worlds)
+                    and self._episodes_left(len(inflight)) >= self.settings.first_stage
                 ):
                     t0 = time.perf_counter()
                     with self._optimizer_step("ask"):
@@ -545,7 +571,7 @@ class _Loop:
                     inflight[request.id] = (self.executor.submit(request), suggestions[0], asked)
                     self.next_id += 1
                 if not inflight:
-                    if self._episodes_left(0) < (first or self.settings.worlds):
+                    if self._episodes_left(0) < self.settings.first_stage:
                         break  # the episode budget is spent
                     raise LearnError(f"the {self.opt.name} optimiser suggested nothing")
                 eid = min(inflight)
@@ -589,8 +615,7 @@ class _Loop:
         `inflight` evaluations (unbounded without an episode budget)."""
         if self.settings.episodes is None:
             return sys.maxsize
-        per = self.settings.worlds if self.race is None else self.race.first
-        return self.settings.episodes - self.episodes - inflight * per
+        return self.settings.episodes - self.episodes - inflight * self.settings.first_stage
 
     def _raced(self, ev: Evaluation, suggestion: Suggestion, inflight: int) -> Evaluation:
         """`ev` with the further stages of its race (runtime/learning/race.py), as many as
@@ -636,6 +661,7 @@ class _Loop:
         try:
             self.run_dir.append(ev, optimizer_s)
             self.settings.recorded += 1
+            self.settings.spent += len(ev.worlds)
             try:
                 self.run_dir.write_settings(self.settings)
             except OSError as exc:
@@ -662,12 +688,19 @@ class _Loop:
             self._plots(front)
         if self.on_progress is not None:
             elapsed = time.perf_counter() - self.started
-            new = len(self.evaluations) - self.resumed
-            left = self.settings.evaluations - len(self.evaluations)
+            # an episode budget (a raced run's) is counted in episodes, else in evaluations
+            if self.settings.episodes is not None:
+                done, budget, unit = self.episodes, self.settings.episodes, "episodes"
+                new = self.episodes - self.resumed_episodes
+            else:
+                done, budget, unit = len(self.evaluations), self.settings.evaluations, "evaluations"
+                new = len(self.evaluations) - self.resumed
+            left = budget - done
             self.on_progress(
                 Progress(
-                    done=len(self.evaluations),
-                    budget=self.settings.evaluations,
+                    done=done,
+                    budget=budget,
+                    unit=unit,
                     best=best_values(self.evaluations, self.objectives),
                     front_size=len(front.evaluations),
                     feasible=None if front.required is None else front.feasible,

@@ -64,6 +64,7 @@ from skilang.runtime.learning.evaluation import (
 )
 from skilang.runtime.learning.executor import EXECUTORS
 from skilang.runtime.learning.optimizers import BACKENDS, OptimizerError, check_options, resolve
+from skilang.runtime.learning.race import Race
 from skilang.runtime.learning.space import Params, SearchSpace
 from skilang.schema import MAX_COUNT, MAX_EPISODE_S, MAX_SEED, MAX_WORKERS
 
@@ -116,8 +117,10 @@ class RunSettings(BaseModel):
     # where evaluations run (`--executor`, `--address`); a resumed run may change them
     executor: StrictStr = "local"
     address: StrictStr | None = None
-    # evaluations recorded in evaluations.csv so far (raised after each row is durable)
+    # evaluations recorded in evaluations.csv so far (raised after each row is durable), and
+    # the episodes they ran (older runs: 0)
     recorded: Annotated[StrictInt, Field(ge=0)] = 0
+    spent: Annotated[StrictInt, Field(ge=0)] = 0
     # the learn block's `require success >= X` (a fraction) the run was started with
     require_success: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] | None = None
     # `race N` and `episodes N` the run started with (learn block or command line; older
@@ -160,6 +163,18 @@ class RunSettings(BaseModel):
 
     def to_json(self) -> str:
         return self.model_dump_json(indent=2)
+
+    @property
+    def first_stage(self) -> int:
+        """The worlds an evaluation starts with: a race's first stage, else all `worlds`."""
+        return Race.first if self.race is not None else self.worlds
+
+    def budget_spent(self, recorded: int) -> bool:
+        """Whether `recorded` evaluations (and the `spent` episodes) leave nothing of the
+        budget: the evaluations, or an episode budget too small for another first stage."""
+        if recorded >= self.evaluations:
+            return True
+        return self.episodes is not None and self.episodes - self.spent < self.first_stage
 
     @property
     def requirement(self) -> Requirement | None:

@@ -3,6 +3,8 @@ fix/free to the skills' parameters."""
 
 from __future__ import annotations
 
+from typing import Literal
+
 from skilang import ast
 from skilang.check.declarations import range_dimension
 from skilang.check.quantities import Ctx, to_si
@@ -43,8 +45,11 @@ def arg_value(
             scope.bag.error("E204", f"unknown object '{name}' in {what}", ctx.file, value.span)
             return None
         return name
+    if spec.choices and isinstance(value, ast.NameValue) and value.name.text in spec.choices:
+        return value.name.text  # a number's named alternative (`race off`)
     if not isinstance(value, ast.Number):
-        scope.bag.error(code, f"{what} takes a number", ctx.file, value.span)
+        words = "".join(f" or {c}" for c in spec.choices)
+        scope.bag.error(code, f"{what} takes a number{words}", ctx.file, value.span)
         return None
     if spec.kind == "int":
         if value.unit is not None or not value.value.is_integer():
@@ -218,11 +223,12 @@ def _race(
     blocks: list[tuple[ast.LearnBlock, str]],
     settings: dict[str, float | str],
     required: bool,
-) -> int | None:
+) -> int | Literal["off"] | None:
     """`race N`: up to N worlds per evaluation, more than `worlds`, deciding a success
-    requirement (E725 otherwise)."""
-    if "race" not in settings:
-        return None
+    requirement (E725 otherwise); `race off`, or None when unset (skilang.model.raced_over
+    resolves it)."""
+    if settings.get("race", "off") == "off":
+        return settings.get("race")  # type: ignore[return-value]
     race = int(settings["race"])
     worlds = int(settings.get("worlds", LearnSpec().worlds))
     file, where = next(
