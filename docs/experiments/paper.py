@@ -105,18 +105,16 @@ def main() -> int:
         space_names = [o.name for o in objectives]
         from skilang.runtime.learning.space import SearchSpace
 
-        # the run's own requirement (run.json), which its evaluations.csv is marked against
-        required = (
-            RunDirectory.read_settings(run).require_success
-            if (run / "run.json").exists()
-            else compiled.scenario.require_success
-        )
-        directory = RunDirectory(
-            run, SearchSpace(compiled.scenario.parameters), space_names, required
-        )
-        done = len(directory.read()) if directory.evaluations_path.exists() else 0
-        if done < args.evaluations:
-            print(f"learning run {r} ({done}/{args.evaluations} done)", file=sys.stderr)
+        # the run's own requirement (run.json: its rate, and a raced run's N), which its
+        # evaluations.csv is marked against; a new run has nothing recorded yet
+        settings = RunDirectory.read_settings(run) if (run / "run.json").exists() else None
+        done = 0
+        if settings is not None:
+            space = SearchSpace(compiled.scenario.parameters)
+            directory = RunDirectory(run, space, space_names, settings.requirement)
+            done = len(directory.read()) if directory.evaluations_path.exists() else 0
+        if settings is None or not settings.budget_spent(done):
+            print(f"learning run {r} ({done} evaluations done)", file=sys.stderr)
             result = learn(
                 task_file,
                 out=None if done else run,
