@@ -3,7 +3,8 @@
     python benchmarks/learning_bench.py [--task tasks/peg_in_hole.sk] [--evaluations 400]
         [--worlds 1] [--optimizer default] [--workers 1]
 
-Runs one real learning run (in-process with one worker, so the times add up to the wall time)
+Runs one real learning run, unraced (`race off`: W episodes per evaluation; in-process with
+one worker, so the times add up to the wall time)
 and reports, for the evaluations 1-25, 26-100 and 101-400, the mean seconds per evaluation
 spent simulating (W episodes) and in the optimiser (ask + tell), the optimiser's share of
 their sum, and the whole run's wall time and optimiser share (target: at most 15 % at 400).
@@ -41,12 +42,13 @@ def main() -> int:
         worlds=args.worlds,
         workers=args.workers,
         optimizer=args.optimizer,
+        race="off",  # every evaluation W episodes: the windows compare like with like
     )
     compiled = compile_file(args.task)
     assert compiled.scenario is not None
     space = SearchSpace(compiled.scenario.parameters)
     names = [o.name for o in compiled.scenario.objectives]
-    rows = RunDirectory(out, space, names, compiled.scenario.require_success).read()
+    rows = RunDirectory(out, space, names, RunDirectory.read_settings(out).requirement).read()
     print(
         f"{args.task}: {len(rows)} evaluations x {args.worlds} worlds, "
         f"optimizer {result.summary['settings']['optimizer']}, {args.workers} worker(s)"

@@ -3,7 +3,8 @@
     python benchmarks/optimizer_bench.py [--tasks peg_in_hole push] [--seeds 0 1 2 3 4]
         [--optimizers random optuna gp hypermapper] [--evaluations 400] [--worlds 0]
 
-Runs every back end on every task with the same budget, worlds and seeds (real episodes, the
+Runs every back end on every task with the same budget, worlds and seeds, unraced (`race off`:
+every evaluation W worlds; real episodes, the
 real optimisers; `optuna:SAMPLER` picks an optuna sampler, `NAME:KEY=VALUE[,KEY=VALUE]` sets a
 back end's options, e.g. `gp:acquisition=parego`), then reports per task the
 *feasible* hypervolume after 50, 100, 200 and 400 evaluations: only evaluations that meet the
@@ -135,6 +136,7 @@ def main() -> int:
                         seed=seed,
                         optimizer=backend,
                         options=options,
+                        race="off",  # back ends compared at equal evaluations of W worlds
                     )
                 if not directory.evaluations_path.exists():
                     continue

@@ -390,12 +390,12 @@ def raced_over(
     race: int | Literal["off"] | None, require_success: float | None, worlds: int
 ) -> int | None:
     """The most worlds a run's evaluations are raced over (None: not raced): `race N` as
-    stated, none for `race off` or without a success requirement (nothing to decide), and
-    DEFAULT_RACE when unset and `worlds` is below it."""
-    if race == "off" or require_success is None:
+    stated (the run refuses one that has nothing to decide), none for `race off`, and when
+    unset DEFAULT_RACE under a success requirement with `worlds` below it."""
+    if race == "off":
         return None
     if race is None:
-        return DEFAULT_RACE if worlds < DEFAULT_RACE else None
+        return DEFAULT_RACE if require_success is not None and worlds < DEFAULT_RACE else None
     return race
 
 

@@ -283,7 +283,7 @@ def _luck_note(front: list[dict[str, Any]], requirement: dict[str, Any], out: An
     print(
         f"  note: {k} of {n} worlds cannot show {rate * 100:g} % (Wilson lower end "
         f"{low * 100:.0f} %): check the front on fresh worlds (`skilang validate`), or race "
-        "the evaluations (`race 15` in the learn block: docs/learning.md#racing)",
+        "the evaluations over more worlds (`race 15`, the default: docs/learning.md#racing)",
         file=out,
     )
 

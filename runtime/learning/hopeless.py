@@ -5,9 +5,11 @@ The parameters a run learns act only from the first such step on (the tree's Run
 know which parameters are learnable: skilang/bt/spec.py). A world that fails before it (a move
 stopped short of a pose out of reach, the protective stop) fails whatever the optimiser
 suggests, and so will the next world drawn the same way. When that happens in every world of
-the first FIRST_EVALUATIONS evaluations (ids 0 to 2: the start of every back end's initial
-design, 3 x the task's worlds episodes), the rest of the budget would be spent on the same
-failure: the run stops with the reason (runtime/learning/loop.py).
+the first evaluations (from id 0: the start of every back end's initial design, at least
+FIRST_EVALUATIONS of them and at least FIRST_WORLDS worlds: a raced run's evaluations start
+with one world each, and where half of the worlds could reach the learnable step, 3 of 3
+failing by chance would stop 1 run in 8, 9 of 9 1 in 512), the rest of the budget would be
+spent on the same failure: the run stops with the reason (runtime/learning/loop.py).
 
 What counts as failing before the learnable step: a world whose episode ended in `failure`
 (a step failed) or `guard` (the protective stop) during an earlier plan step (its recorded
@@ -33,8 +35,10 @@ if TYPE_CHECKING:
     from skilang.bt.spec import TreeSpec
     from skilang.runtime.learning.evaluation import Evaluation
 
-#: How many evaluations (the first, by id) must all have failed before the learnable step.
+#: How many evaluations (the first, by id), and at least how many worlds of them, must all
+#: have failed before the learnable step.
 FIRST_EVALUATIONS = 3
+FIRST_WORLDS = 9
 #: Episode ends that a step caused (runtime/episode.py statuses): a step failed, or the arm's
 #: protective stop ended the episode during it.
 STEP_FAILURES = ("failure", "guard")
@@ -60,23 +64,29 @@ def first_learnable_step(tree: TreeSpec) -> tuple[int, str] | None:
 
 
 def hopeless(
-    evaluations: Sequence[Evaluation], tree: TreeSpec, first: int = FIRST_EVALUATIONS
+    evaluations: Sequence[Evaluation],
+    tree: TreeSpec,
+    first: int = FIRST_EVALUATIONS,
+    least_worlds: int = FIRST_WORLDS,
 ) -> str | None:
-    """Why the run cannot succeed, or None: every world of evaluations 0 .. `first` - 1 (all
-    of them recorded) failed in a plan step before the first one with a learnable parameter
-    (see the module docstring). The reason names that step, the steps the worlds failed in
-    and one world's message for each."""
+    """Why the run cannot succeed, or None: every world of evaluations 0, 1, ... (all of them
+    recorded, at least `first` of them holding at least `least_worlds` worlds) failed in a plan
+    step before the first one with a learnable parameter (see the module docstring). The
+    reason names that step, the steps the worlds failed in and one world's message for each."""
     learnable = first_learnable_step(tree)
-    early = sorted((ev for ev in evaluations if ev.id < first), key=lambda ev: ev.id)
-    if learnable is None or first < 1 or [ev.id for ev in early] != list(range(first)):
+    if learnable is None or first < 1:
         return None
     index, text = learnable
+    by_id = {ev.id: ev for ev in evaluations}
     failed: Counter[str] = Counter()
     example: dict[str, str] = {}
     worlds = 0
-    for ev in early:
-        if ev.error or not ev.worlds:
+    count = 0
+    while count < first or worlds < least_worlds:
+        ev = by_id.get(count)
+        if ev is None or ev.error or not ev.worlds:  # not recorded yet, or says nothing
             return None
+        count += 1
         for world in ev.worlds:
             step = step_index(world.failed_step)
             if world.success or world.status not in STEP_FAILURES or step is None:
@@ -92,7 +102,7 @@ def hopeless(
         f"{step} in {n} (e.g. {example[step] or 'no message'})" for step, n in failed.most_common()
     )
     return (
-        f"every world of the first {first} evaluation{'s' if first != 1 else ''} ({worlds} "
+        f"every world of the first {count} evaluation{'s' if count != 1 else ''} ({worlds} "
         f"world{'s' if worlds != 1 else ''}) failed before {text}, the first step with a "
         f"learnable parameter, so no value the run could learn changes the outcome: {where}"
     )
