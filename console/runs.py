@@ -152,6 +152,9 @@ def run_entry(root: Root, folder: Path) -> dict[str, Any]:
             optimizer=settings.optimizer,
             evaluations=settings.evaluations,
             worlds=settings.worlds,
+            # a raced run's budget is its episodes (skilang.model.raced_budget)
+            episodes=settings.episodes,
+            spent=settings.spent,
             executor=settings.executor,
             created=settings.created,
             require_success=settings.require_success,

@@ -93,7 +93,7 @@ function runItem(x) {
     href: `#/run/${x.path}`, class: current.kind === "run" && current.path === x.path ? "current" : "",
     title: x.error ? `${x.path}: ${x.error}` : x.path, "data-run": x.path,
   }, x.name, " ", h("span", { class: `badge ${x.status.state}` }, x.status.state), " ",
-    h("small", {}, `${x.recorded}/${x.evaluations ?? "?"}`)));
+    h("small", {}, x.episodes != null ? `${x.spent ?? 0}/${x.episodes} episodes` : `${x.recorded}/${x.evaluations ?? "?"}`)));
 }
 
 async function refreshLists() {
@@ -371,6 +371,9 @@ function progressView() {
   const body = $("#run-body");
   const s = run.settings;
   const recorded = run.all.size;
+  // a run with an episode budget (a raced one) is counted in episodes
+  const spent = [...run.all.values()].reduce((sum, e) => sum + (e.worlds || 0), 0);
+  const [done, budget, unit] = s.episodes != null ? [spent, s.episodes, "episodes"] : [recorded, s.evaluations, "evaluations"];
   const running = ["running", "starting"].includes(run.status.state);
   const evaluations = h("input", { name: "evaluations", value: s.evaluations, size: 7, id: "resume-evaluations" });
   const controls = h("form", { class: "inline", id: "run-controls" },
@@ -388,9 +391,9 @@ function progressView() {
   fill(body, statusLine(), controls,
     run.status.log ? h("pre", { class: "diag" }, run.status.log) : null,
     h("section", { class: "card" },
-      h("div", { class: "progress" }, h("div", { style: `width:${Math.min(100, 100 * recorded / s.evaluations)}%` })),
+      h("div", { class: "progress" }, h("div", { style: `width:${Math.min(100, 100 * done / budget)}%` })),
       h("div", { class: "stats" },
-        h("div", {}, h("b", { id: "recorded" }, `${recorded} / ${s.evaluations}`), "evaluations"),
+        h("div", {}, h("b", { id: "recorded" }, `${done} / ${budget}`), unit),
         h("div", {}, h("b", {}, run.requirement ? `${run.feasible}` : "—"), run.requirement ? `feasible (success ≥ ${pct(run.requirement)})` : "no requirement"),
         h("div", {}, h("b", { id: "front-size" }, run.front.length), "on the front"),
         h("div", {}, h("b", {}, num(run.hypervolume)), "hypervolume"),

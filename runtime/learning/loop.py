@@ -377,6 +377,15 @@ def learn(
             undone.clean_up()
 
 
+def _chunks(first: int, count: int, parts: int) -> list[tuple[int, int]]:
+    """Worlds `first` .. `first + count - 1` as at most `parts` contiguous (first, count)
+    runs of nearly equal length, in order."""
+    k = max(1, min(parts, count))
+    sizes = [count // k + (i < count % k) for i in range(k)]
+    starts = [first + sum(sizes[:i]) for i in range(k)]
+    return list(zip(starts, sizes, strict=True))
+
+
 def _check_race(settings: RunSettings) -> None:
     """A race needs a success requirement to decide and more worlds than `worlds`."""
     if settings.race is None:
@@ -631,11 +640,18 @@ class _Loop:
             )
             if more <= 0:
                 break
-            request = Request(ev.id, suggestion.params, first=len(ev.worlds), count=more)
-            stage = self._result(self.executor.submit(request), ev.id, suggestion)
-            if stage.error and stage.worlds[0].index < 0:  # its worker died: stop here
+            # the stage's worlds split over the workers: the loop waits for it, and a stage on
+            # one worker would leave the others idle (each world's outcome is its own: the
+            # split changes nothing but the wall time)
+            parts = [
+                self.executor.submit(Request(ev.id, suggestion.params, first=a, count=n))
+                for a, n in _chunks(len(ev.worlds), more, self.executor.workers)
+            ]
+            stage = [self._result(part, ev.id, suggestion) for part in parts]
+            if any(s.error and s.worlds[0].index < 0 for s in stage):  # a worker died: stop
                 break
-            ev = combine(self.problem, request, ev.worlds + stage.worlds)
+            worlds = [w for s in stage for w in s.worlds]
+            ev = combine(self.problem, Request(ev.id, suggestion.params), ev.worlds + worlds)
         return ev
 
     def _result(
