@@ -142,6 +142,23 @@ def test_gp_refits_its_hyperparameters_as_the_results_grow() -> None:
 
 
 @pytest.mark.slow
+def test_gp_models_condition_on_a_spread_subset_of_many_results() -> None:
+    """Up to MODEL_POINTS results all of them; beyond, at most half of them the feasible ones,
+    the rest the others, each spread over the run with the latest kept, a function of the
+    feasibility flags alone."""
+    few = np.zeros(50, dtype=bool)
+    assert list(gp_backend.kept(few)) == list(range(50))
+    flags = np.arange(1000) % 7 == 0  # 143 feasible
+    rows = gp_backend.kept(flags)
+    assert len(rows) == gp_backend.MODEL_POINTS and list(rows) == sorted(set(rows))
+    assert flags[rows].sum() == 143  # fewer than half of the subset: all kept
+    assert rows[-1] == 999 and 994 in rows  # the latest of each kind
+    mostly = np.arange(1000) % 2 == 0
+    rows = gp_backend.kept(mostly)
+    assert len(rows) == gp_backend.MODEL_POINTS and mostly[rows].sum() == 150
+    assert list(gp_backend.kept(mostly)) == list(rows)
+
+
 def test_gp_computed_ahead_same_suggestions_whoever_finishes_first(tmp_path: Path) -> None:
     """Suggestion k is computed in the background from the results below k - workers, past
     the kernels' first refits: the same suggestions however asks and tells interleave (in

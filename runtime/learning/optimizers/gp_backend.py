@@ -79,6 +79,11 @@ DRAWS = 128
 #: Kernel hyperparameters are fitted on at most this many results, spread evenly over the run
 #: (the likelihood's gradient costs O(n^3) per step); the model then conditions on all of them.
 FIT_POINTS = 150
+#: The most results a suggestion's models condition on (`kept`): predicting at the candidates
+#: costs O(candidates x n^2), and a raced run has two to three times the evaluations of an
+#: unraced one at the same episodes (peg, 2800 episodes: ~850 results, 0.6 s a suggestion
+#: conditioned on 700 of them, more than the one-world evaluations it waits for).
+MODEL_POINTS = 300
 #: The reference point of the normalised losses (worst + 10 % of the range).
 REFERENCE = 1.1
 #: Kernel hyperparameters are refitted for every suggestion up to this many results, then
@@ -99,6 +104,26 @@ def fit_size(n: int) -> int:
     while (grown := round(size * REFIT_GROWTH)) <= n:
         size = grown
     return size
+
+
+def kept(feasible: np.ndarray, most: int = MODEL_POINTS) -> np.ndarray:
+    """The rows (in order) a model of these results conditions on: all of them up to `most`;
+    beyond, a subset of data: the feasible ones (at most half of `most`, spread evenly over
+    the run, the last included) and the others spread evenly, the latest included. A function
+    of the feasibility flags alone, so that a resumed run keeps what the uninterrupted one
+    did."""
+    n = len(feasible)
+    if n <= most:
+        return np.arange(n)
+
+    def spread(rows: np.ndarray, k: int) -> np.ndarray:
+        if k >= len(rows):
+            return rows
+        return rows[np.unique(np.linspace(0, len(rows) - 1, k).round().astype(int))]
+
+    good = spread(np.flatnonzero(feasible), most // 2)
+    rest = spread(np.flatnonzero(~feasible), most - len(good))
+    return np.sort(np.concatenate([good, rest]))
 
 
 def latent(model: GaussianProcessRegressor, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -193,8 +218,10 @@ class GaussianProcessOptimizer(Optimizer):
         *,
         centred: bool = True,
         fit_y: np.ndarray | None = None,
+        keep: np.ndarray | None = None,
     ) -> GaussianProcessRegressor:
-        """A GP of y over x (rows in the order the results were told). `centred`: its prior
+        """A GP of y over x (rows in the order the results were told), conditioned on the
+        rows `keep` (all by default). `centred`: its prior
         mean is the mean of y (y normalised); otherwise 0 (y as given; the kernel's amplitude
         is fitted). The kernel's hyperparameters are those fitted on the first
         `fit_size(len(x))` rows (of `fit_y` where given: targets that do not depend on the
@@ -206,6 +233,8 @@ class GaussianProcessOptimizer(Optimizer):
             seed = derived_seed(self.seed, size, 5, zlib.crc32(role.encode()))
             cached = (size, self._fit(x[:size], head, seed, centred=centred).kernel_)
             self._kernels[role] = cached
+        if keep is not None:
+            x, y = x[keep], y[keep]
         return self._conditioned(cached[1], x, y, centred=centred)
 
     @staticmethod
@@ -326,12 +355,15 @@ class GaussianProcessOptimizer(Optimizer):
             # which bounds the wait for a first feasible result by twice random search's
             return self.space.sample_uniform(rng)
         constraint = self._constraint(told)
+        keep = kept(feasible)
         if self.acquisition == "ehvi" and y.shape[1] == 2:
             # fitted on the raw losses: the fit then reads only the first results, whichever
             # later ones set the normalisation (a GP of normalised targets is the same)
-            models = [self._model(f"loss{j}", x, y[:, j], fit_y=raw[:, j]) for j in range(2)]
+            models = [
+                self._model(f"loss{j}", x, y[:, j], fit_y=raw[:, j], keep=keep) for j in range(2)
+            ]
             candidates = self._candidates(rng, x[self._front(models, x, feasible)])
-            models, front_x = self._believe(models, constraint, x, y, bar, pending)
+            models, front_x = self._believe(models, constraint, x[keep], y[keep], bar, pending)
             score = self._ehvi(models, candidates, front_x, k)
         else:
             weights = rng.dirichlet(np.ones(y.shape[1]))
@@ -344,6 +376,7 @@ class GaussianProcessOptimizer(Optimizer):
                 x,
                 _chebyshev(y, weights),
                 fit_y=_chebyshev(_normalised(raw[:size]), fit_weights),
+                keep=keep,
             )
             candidates = self._candidates(rng, x[np.argsort(model.predict(x))[:BEST]])
             mu, sigma = latent(model, candidates)
@@ -427,11 +460,12 @@ class GaussianProcessOptimizer(Optimizer):
             return None
         x = np.array([t[0] for t in known])
         v = np.array([t[1] for t in known], dtype=float)
+        keep = kept(v <= 0.0)
         # prior mean 0, the requirement's boundary: where no result is near, feasibility is a
         # coin toss (P = 0.5), not the run's average (mostly infeasible after the design,
         # which kept the search near its first feasible results: on peg, two of five seeds
         # never tried the gentle searches that met the requirement with half the force)
-        return self._model("violation", x, v, centred=False)
+        return self._model("violation", x, v, centred=False, keep=keep)
 
     def _candidates(self, rng: np.random.Generator, centres: np.ndarray) -> np.ndarray:
         """Uniform candidates, and perturbations of `centres` (the best results so far)."""
