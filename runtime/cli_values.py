@@ -86,7 +86,12 @@ def race(text: str) -> int | Literal["off"]:
     or `off` (every evaluation gets its worlds)."""
     if text.strip() == "off":
         return "off"
-    return _count(text, LEARN_SETTINGS["race"])
+    try:
+        return _count(text, LEARN_SETTINGS["race"])
+    except argparse.ArgumentTypeError as exc:  # the word is one of the values it takes
+        raise argparse.ArgumentTypeError(
+            str(exc).replace("a whole number", "a whole number or off", 1)
+        ) from None
 
 
 def episodes(text: str) -> int:

@@ -196,6 +196,8 @@ def test_race_off_on_the_command_line() -> None:
     assert cli_values.race("off") == "off" and cli_values.race("12") == 12
     with pytest.raises(argparse.ArgumentTypeError):
         cli_values.race("1")
+    with pytest.raises(argparse.ArgumentTypeError, match="a whole number or off, got 'never'"):
+        cli_values.race("never")
 
 
 @pytest.mark.slow
