@@ -375,9 +375,12 @@ function progressView() {
   const spent = [...run.all.values()].reduce((sum, e) => sum + (e.worlds || 0), 0);
   const [done, budget, unit] = s.episodes != null ? [spent, s.episodes, "episodes"] : [recorded, s.evaluations, "evaluations"];
   const running = ["running", "starting"].includes(run.status.state);
-  const evaluations = h("input", { name: "evaluations", value: s.evaluations, size: 7, id: "resume-evaluations" });
+  // a raced run's `--evaluations E` is E evaluations' worth of its worlds (E x W episodes)
+  const raced = s.race != null && s.episodes != null;
+  const worth = raced ? Math.floor(s.episodes / s.worlds) : s.evaluations;
+  const evaluations = h("input", { name: "evaluations", value: worth, size: 7, id: "resume-evaluations" });
   const controls = h("form", { class: "inline", id: "run-controls" },
-    h("label", {}, "budget (evaluations)", evaluations),
+    h("label", {}, raced ? "budget (evaluations' worth)" : "budget (evaluations)", evaluations),
     h("button", { type: "button", id: "resume", disabled: running, onclick: async () => {
       try { await api("/api/run/resume", { run: run.path, evaluations: evaluations.value }); toast("resumed"); }
       catch (e) { toast(e.message, true); }
