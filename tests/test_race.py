@@ -218,3 +218,21 @@ def test_a_run_races_by_default_over_its_evaluations_worth(tmp_path: Path) -> No
     settings = json.loads((tmp_path / "plain" / "run.json").read_text())
     assert (settings["race"], settings["episodes"]) == (None, None)
     assert [len(ev.worlds) for ev in plain.evaluations] == [2, 2, 2]
+
+
+def test_a_raced_run_is_done_when_its_episodes_are_spent() -> None:
+    """What the console calls `done`: the evaluations recorded, or an episode budget too small
+    for another first stage (one world raced, W unraced)."""
+    from skilang.runtime.learning.records import RunSettings
+
+    common = dict(
+        task_file="t.sk", optimizer="random", options={}, seed=0, episode_s=1.0, workers=1,
+        created="now", require_success=0.9,
+    )  # fmt: skip
+    raced = RunSettings(evaluations=180, worlds=3, race=15, episodes=180, spent=179, **common)
+    assert not raced.budget_spent(60) and raced.first_stage == 1
+    raced.spent = 180
+    assert raced.budget_spent(60)
+    plain = RunSettings(evaluations=60, worlds=3, episodes=100, spent=98, **common)
+    assert plain.first_stage == 3 and plain.budget_spent(30)  # 2 left: no evaluation of 3
+    assert RunSettings(evaluations=60, worlds=3, **common).budget_spent(60)
