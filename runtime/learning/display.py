@@ -6,6 +6,7 @@ import sys
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Column
 
 from skilang.runtime.learning.loop import Progress as LoopProgress
 
@@ -18,19 +19,29 @@ def _eta(seconds: float | None) -> str:
     return f"eta {h:d}:{m:02d}:{s:02d}"
 
 
+def _fixed() -> Column:
+    return Column(no_wrap=True, overflow="ignore")
+
+
 class ProgressDisplay:
     def __init__(self) -> None:
         self.console = Console(file=sys.stderr)
+        # on a narrow terminal the long info column gives way, not the counts (its front comes
+        # first: it shows)
         self.progress = Progress(
-            TextColumn("learning"),
+            TextColumn("learning", table_column=_fixed()),
             BarColumn(bar_width=20),
-            MofNCompleteColumn(),
-            TextColumn("{task.fields[unit]}"),
-            TimeElapsedColumn(),
-            TextColumn("{task.fields[eta]}"),
-            TextColumn("{task.fields[info]}"),
+            MofNCompleteColumn(table_column=_fixed()),
+            TextColumn("{task.fields[unit]}", table_column=_fixed()),
+            TimeElapsedColumn(table_column=_fixed()),
+            TextColumn("{task.fields[eta]}", table_column=_fixed()),
+            TextColumn(
+                "{task.fields[info]}",
+                table_column=Column(no_wrap=True, overflow="ellipsis", ratio=1),
+            ),
             console=self.console,
             transient=False,
+            expand=True,  # the info column (ratio 1) takes what is left of the width
         )
         self.task = self.progress.add_task("learn", total=None, unit="", eta="", info="starting")
 
@@ -52,5 +63,5 @@ class ProgressDisplay:
             completed=p.done,
             unit=p.unit,
             eta=_eta(p.eta_s),
-            info=f"best {best}  front {p.front_size}{feasible}{last}",
+            info=f"front {p.front_size}{feasible}{last}  best {best}",
         )
