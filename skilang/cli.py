@@ -307,6 +307,7 @@ def _cmd_compile(args: argparse.Namespace) -> int:
 
     from skilang.compiler import compile_file, write_outputs
     from skilang.diagnostics import render_json
+    from skilang.model import raced_over
 
     # The warm translator is started here, not by compile_file: it pays only in a cold process.
     result = compile_file(
@@ -380,7 +381,14 @@ def _cmd_compile(args: argparse.Namespace) -> int:
     else:
         print("no learnable parameters")
     if result.scenario.require_success is not None:
-        print(f"learning requires success >= {result.scenario.require_success * 100:g} %")
+        budget = result.scenario.budget
+        raced = raced_over(budget.race, result.scenario.require_success, budget.worlds)
+        how = (
+            f", each evaluation raced over up to {raced} worlds (`race off`: {budget.worlds} each)"
+            if raced is not None
+            else ""
+        )
+        print(f"learning requires success >= {result.scenario.require_success * 100:g} %{how}")
     print(f"wrote {', '.join(p.name for p in written)} to {out}/")
     return 0
 

@@ -236,3 +236,27 @@ def test_a_raced_run_is_done_when_its_episodes_are_spent() -> None:
     plain = RunSettings(evaluations=60, worlds=3, episodes=100, spent=98, **common)
     assert plain.first_stage == 3 and plain.budget_spent(30)  # 2 left: no evaluation of 3
     assert RunSettings(evaluations=60, worlds=3, **common).budget_spent(60)
+
+
+def test_compile_says_how_the_run_is_raced(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    def said(text: str) -> str:
+        (tmp_path / "t.sk").write_text(text)
+        r = subprocess.run(
+            [sys.executable, "-m", "skilang", "compile", str(tmp_path / "t.sk"), "--out",
+             str(tmp_path / "out")],
+            capture_output=True, text=True, timeout=120, cwd=ROOT,
+        )  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        return next(line for line in r.stdout.splitlines() if line.startswith("learning requires"))
+
+    text = Path(PEG).read_text()
+    assert said(text) == (
+        "learning requires success >= 90 %, each evaluation raced over up to 15 worlds "
+        "(`race off`: 7 each)"
+    )
+    assert said(text.replace("learn {", "learn {\n    race off", 1)) == (
+        "learning requires success >= 90 %"
+    )
