@@ -260,3 +260,22 @@ def test_compile_says_how_the_run_is_raced(tmp_path: Path) -> None:
     assert said(text.replace("learn {", "learn {\n    race off", 1)) == (
         "learning requires success >= 90 %"
     )
+
+
+@pytest.mark.parametrize(
+    ("first", "count", "parts", "chunks"),
+    [
+        (1, 7, 2, [(1, 4), (5, 3)]),  # a race's second stage over two workers
+        (8, 7, 2, [(8, 4), (12, 3)]),
+        (3, 1, 2, [(3, 1)]),  # fewer worlds than workers
+        (0, 5, 1, [(0, 5)]),  # one worker: the stage whole
+        (1, 14, 4, [(1, 4), (5, 4), (9, 3), (12, 3)]),
+    ],
+)
+def test_a_stage_is_split_over_the_workers_in_order(
+    first: int, count: int, parts: int, chunks: list[tuple[int, int]]
+) -> None:
+    from skilang.runtime.learning.loop import _chunks
+
+    assert _chunks(first, count, parts) == chunks
+    assert sum(n for _, n in chunks) == count
