@@ -5,9 +5,12 @@ from known and unknown start configurations, plots and a results table.
         [--runs 10] [--evaluations 400] [--worlds W] [--episodes 2] [--validation-worlds 10]
         [--workers 2] [--out runs/experiments/<task>]
 
-The defaults are the paper's protocol (REFERENCE section 1): 10 learning runs of 400
-evaluations, the task's own worlds per evaluation (its learn block: 7 for the peg, 10 for the
-push), the task's success requirement. Baselines: the planner's defaults, 10 random sets drawn
+The defaults are the paper's budget (REFERENCE section 1): 10 learning runs of 400
+evaluations' worth of the task's own worlds per evaluation (its learn block: 7 for the peg, 10
+for the push), the task's success requirement, raced as the learner races by default (each
+evaluation over up to 15 worlds until the requirement is decided, on 2800 or 4000 episodes:
+docs/learning.md#racing; the paper's own protocol, 7 or 10 worlds every evaluation, is the
+task with `race off`). Baselines: the planner's defaults, 10 random sets drawn
 uniformly from the learnable ranges, and, where the paper states them (the peg), 10 drawn
 from the paper's baseline ranges (`skilang evaluate --baseline random --range ...`).
 
