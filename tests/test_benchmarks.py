@@ -136,3 +136,14 @@ def test_controller_bench() -> None:
 def test_console_bench(quick_run: Path) -> None:
     out = _bench("benchmarks/console_bench.py --repeat 1 --scale 50 --run", quick_run)
     assert "ratio" in out.lower()
+
+
+def test_validated_hypervolume_compares_two_experiments() -> None:
+    """docs/experiments/validated_hypervolume.py over the committed paper records (compared
+    with themselves: the same figures on both sides)."""
+    records = ROOT / "docs" / "results" / "paper" / "peg_in_hole"
+    out = _bench(
+        "docs/experiments/validated_hypervolume.py --names a b", records, records, timeout=120
+    )
+    a, b = (line for line in out.splitlines() if line.startswith(("a:", "b:")))
+    assert a.removeprefix("a:") == b.removeprefix("b:") and "10 runs" in a
