@@ -522,8 +522,7 @@ class _Loop:
             if settings.race is None or required is None
             else Race(required, settings.race, settings.worlds)
         )
-        self.episodes = sum(len(ev.worlds) for ev in self.evaluations)  # recorded so far
-        self.resumed_episodes = self.episodes
+        self.resumed_episodes = settings.spent  # episodes recorded before this session
         with self._optimizer_step("observe"):
             for ev in self.evaluations:  # the optimiser learns what was done before, in id order
                 self.opt.observe(ev.params, self._losses(ev), self._violation(ev))
@@ -567,7 +566,7 @@ class _Loop:
                 while (
                     len(inflight) < window
                     and len(self.evaluations) + len(inflight) < budget
-                    and self._episodes_left(len(inflight)) >= self.settings.first_stage
+                    and self.settings.episodes_left(len(inflight)) >= self.settings.first_stage
                 ):
                     t0 = time.perf_counter()
                     with self._optimizer_step("ask"):
@@ -580,7 +579,7 @@ class _Loop:
                     inflight[request.id] = (self.executor.submit(request), suggestions[0], asked)
                     self.next_id += 1
                 if not inflight:
-                    if self._episodes_left(0) < self.settings.first_stage:
+                    if self.settings.episodes_left(0) < self.settings.first_stage:
                         break  # the episode budget is spent
                     raise LearnError(f"the {self.opt.name} optimiser suggested nothing")
                 eid = min(inflight)
@@ -619,13 +618,6 @@ class _Loop:
         self.stopped = hopeless(self.evaluations, self.problem.tree)
         return self.stopped is not None
 
-    def _episodes_left(self, inflight: int) -> int:
-        """Episodes the budget still allows beyond those recorded and the first stages of the
-        `inflight` evaluations (unbounded without an episode budget)."""
-        if self.settings.episodes is None:
-            return sys.maxsize
-        return self.settings.episodes - self.episodes - inflight * self.settings.first_stage
-
     def _raced(self, ev: Evaluation, suggestion: Suggestion, inflight: int) -> Evaluation:
         """`ev` with the further stages of its race (runtime/learning/race.py), as many as
         it earns and the episode budget allows; `ev` itself when the run is not raced."""
@@ -636,7 +628,7 @@ class _Loop:
         while not ev.error:
             more = min(
                 self.race.more(ev, self._losses(ev), losses.reshape(-1, len(self.objectives))),
-                self._episodes_left(inflight) - len(ev.worlds),
+                self.settings.episodes_left(inflight) - len(ev.worlds),
             )
             if more <= 0:
                 break
@@ -690,7 +682,6 @@ class _Loop:
                 f"make room, then continue with --resume {self.run_dir.path}"
             ) from exc
         self.evaluations.append(ev)
-        self.episodes += len(ev.worlds)
 
     def _report(self, ev: Evaluation) -> None:
         front = self._front()
@@ -706,8 +697,8 @@ class _Loop:
             elapsed = time.perf_counter() - self.started
             # an episode budget (a raced run's) is counted in episodes, else in evaluations
             if self.settings.episodes is not None:
-                done, budget, unit = self.episodes, self.settings.episodes, "episodes"
-                new = self.episodes - self.resumed_episodes
+                done, budget, unit = self.settings.spent, self.settings.episodes, "episodes"
+                new = self.settings.spent - self.resumed_episodes
             else:
                 done, budget, unit = len(self.evaluations), self.settings.evaluations, "evaluations"
                 new = len(self.evaluations) - self.resumed

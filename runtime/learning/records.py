@@ -35,6 +35,7 @@ import math
 import os
 import signal
 import stat
+import sys
 from collections.abc import Callable, Collection
 from pathlib import Path
 from typing import Annotated, Any
@@ -169,12 +170,17 @@ class RunSettings(BaseModel):
         """The worlds an evaluation starts with: a race's first stage, else all `worlds`."""
         return Race.first if self.race is not None else self.worlds
 
+    def episodes_left(self, inflight: int = 0) -> int:
+        """Episodes the budget allows beyond the `spent` ones and the first stages of
+        `inflight` evaluations (unbounded without an episode budget)."""
+        if self.episodes is None:
+            return sys.maxsize
+        return self.episodes - self.spent - inflight * self.first_stage
+
     def budget_spent(self, recorded: int) -> bool:
         """Whether `recorded` evaluations (and the `spent` episodes) leave nothing of the
         budget: the evaluations, or an episode budget too small for another first stage."""
-        if recorded >= self.evaluations:
-            return True
-        return self.episodes is not None and self.episodes - self.spent < self.first_stage
+        return recorded >= self.evaluations or self.episodes_left() < self.first_stage
 
     @property
     def requirement(self) -> Requirement | None:
