@@ -6,6 +6,7 @@ not gate; each must only run to its end and print its ratio line."""
 
 from __future__ import annotations
 
+import json
 import os
 import shlex
 import shutil
@@ -147,3 +148,14 @@ def test_validated_hypervolume_compares_two_experiments() -> None:
     )
     a, b = (line for line in out.splitlines() if line.startswith(("a:", "b:")))
     assert a.removeprefix("a:") == b.removeprefix("b:") and "10 runs" in a
+
+
+def test_results_tables_rebuild_the_pages_tables_from_the_records() -> None:
+    """docs/experiments/results_tables.py over the committed peg records: every run a row, the
+    chosen solutions with their parameters in the task's declared units."""
+    records = ROOT / "docs" / "results" / "paper" / "peg_in_hole"
+    out = _bench("docs/experiments/results_tables.py", records, timeout=120)
+    runs = json.loads((records / "results.json").read_text())["front_sizes"]
+    assert f"Front sizes {', '.join(map(str, runs))}" in out
+    assert "peg_insertion.radius (mm)" in out
+    assert sum(line.startswith("| run-") for line in out.splitlines()) == len(runs)
