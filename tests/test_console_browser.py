@@ -56,6 +56,8 @@ def served(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("served")
     (folder / "tasks").mkdir()
     peg_without_requirement(folder / "tasks")
+    # with its requirement: learned raced (the default), its budget in episodes
+    shutil.copy(ROOT / "tasks" / "peg_in_hole.sk", folder / "tasks" / "raced.sk")
     (folder / "tasks" / "bad.sk").write_text(
         (ROOT / "tasks" / "peg_in_hole.sk").read_text().replace("radius 5 mm", "radius 5 kg")
     )
@@ -158,6 +160,34 @@ def test_learning_progress_updates_without_a_reload(
     wait_for(browser, "document.querySelector('#run-state')?.textContent === 'done'", 60)
     assert browser.execute_script("return window.__sameDocument === true")  # never reloaded
     shot(browser, shots, "progress")
+
+
+def test_a_raced_run_counts_its_episodes(browser: Any, url: str) -> None:
+    """A run with a success requirement is raced by default: its budget (3 evaluations' worth
+    of 1 world) is counted in episodes in the progress view and the sidebar, and the resume
+    field takes evaluations' worth, as `--evaluations` does."""
+    browser.get(url + "#/task/tasks/raced.sk")
+    wait_for(browser, "document.querySelector('#learn-form')")
+    for name, value in {"evaluations": "3", "worlds": "1", "episode": "1", "workers": "1"}.items():
+        field = browser.find_element("css selector", f"#learn-form [name={name}]")
+        field.clear()
+        field.send_keys(value)
+    browser.find_element(
+        "css selector", "#learn-form [name=optimizer] option[value=random]"
+    ).click()
+    browser.find_element("id", "learn-start").click()
+    path = wait_for(browser, "location.hash.startsWith('#/run/') && location.hash.slice(6)", 90)
+    wait_for(browser, "document.querySelector('#run-state')?.textContent === 'done'", 240)
+    stats = wait_for(browser, "document.querySelector('#recorded')?.parentElement.textContent")
+    assert stats == "3 / 3episodes", stats
+    item = wait_for(
+        browser,
+        f"document.querySelector('#run-list [data-run=\"{path}\"] small')?.textContent",
+    )
+    assert item == "3/3 episodes", item
+    label = browser.find_element("css selector", "#run-controls label").text
+    assert "evaluations' worth" in label
+    assert browser.find_element("id", "resume-evaluations").get_attribute("value") == "3"
 
 
 def click(browser: Any, element_id: str) -> None:
