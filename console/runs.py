@@ -25,7 +25,7 @@ from skilang.console.paths import Root
 from skilang.diagnostics import render_text
 from skilang.frontend import task_hash
 from skilang.jsonio import read_json_bounded
-from skilang.runtime.learning.evaluation import Evaluation
+from skilang.runtime.learning.evaluation import Evaluation, Requirement
 from skilang.runtime.learning.records import (
     EVALUATIONS,
     SETTINGS,
@@ -282,7 +282,7 @@ def read_records(folder: Path) -> RunRecords:
         folder,
         SearchSpace(scenario.parameters),
         [o.name for o in scenario.objectives],
-        settings.require_success,
+        settings.requirement,  # a raced run's feasible column says what its N worlds show
     )
     rows: list[tuple[Evaluation, float]] = []
     if directory.evaluations_path.exists():
@@ -303,7 +303,7 @@ def _finite(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def evaluation_row(ev: Evaluation, required: float | None) -> dict[str, Any]:
+def evaluation_row(ev: Evaluation, required: Requirement | None) -> dict[str, Any]:
     return {
         "id": ev.id,
         "params": ev.params,
@@ -346,7 +346,8 @@ def run_document(root: Root, folder: Path, *, since: int = -1) -> dict[str, Any]
     except ScenarioAbsent as exc:
         return absent_document(root, folder, str(exc))
     s = records.settings
-    required = s.require_success
+    # judged as the learner judged it: the rate and, for a raced run, its N worlds
+    required = s.requirement
     objectives = records.scenario.objectives
     evs = records.evaluations
     front = front_of(evs, objectives, required=required) if evs else None
@@ -359,7 +360,7 @@ def run_document(root: Root, folder: Path, *, since: int = -1) -> dict[str, Any]
         "settings": s.model_dump(),
         "parameters": [p.model_dump() for p in records.scenario.parameters],
         "objectives": [{"name": o.name, "direction": o.direction} for o in objectives],
-        "requirement": required,
+        "requirement": s.require_success,
         "limits": [limit.text() for limit in s.limits],
         "evaluations_list": [evaluation_row(e, required) for e in evs if e.id > since],
         "failed_evaluations": sum(1 for e in evs if e.error),
@@ -450,7 +451,7 @@ def evaluation_detail(records: RunRecords, eid: int) -> dict[str, Any]:
         tally = per_start.setdefault(start, [0, 0])
         tally[0] += int(w.success)
         tally[1] += 1
-    row = evaluation_row(ev, records.settings.require_success)
+    row = evaluation_row(ev, records.settings.requirement)
     return {
         **row,
         "units": units,

@@ -140,14 +140,23 @@ def test_console_bench(quick_run: Path) -> None:
 
 
 def test_validated_hypervolume_compares_two_experiments() -> None:
-    """docs/experiments/validated_hypervolume.py over the committed paper records (compared
-    with themselves: the same figures on both sides)."""
+    """docs/experiments/validated_hypervolume.py over the committed paper records: compared
+    with themselves (the same figures on both sides), and the unraced ones with the raced."""
     records = ROOT / "docs" / "results" / "paper" / "peg_in_hole"
+    unraced = ROOT / "docs" / "results" / "paper-unraced" / "peg_in_hole"
     out = _bench(
         "docs/experiments/validated_hypervolume.py --names a b", records, records, timeout=120
     )
     a, b = (line for line in out.splitlines() if line.startswith(("a:", "b:")))
     assert a.removeprefix("a:") == b.removeprefix("b:") and "10 runs" in a
+    out = _bench(
+        "docs/experiments/validated_hypervolume.py --names unraced raced",
+        unraced,
+        records,
+        timeout=120,
+    )
+    both = [line for line in out.splitlines() if line.startswith(("unraced:", "raced:"))]
+    assert len(both) == 2 and all("10 runs" in line for line in both), out
 
 
 def test_results_tables_rebuild_the_pages_tables_from_the_records() -> None:

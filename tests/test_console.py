@@ -636,7 +636,8 @@ def test_a_symlink_to_a_system_file_is_left_out_unnamed(served: Path, client: Te
 # ---- the records the project commits ---------------------------------------------------------
 
 #: The folders whose runs the project commits (their records without what the task rebuilds).
-COMMITTED = ("docs/results/paper", "benchmarks/results/optimizers")
+#: (docs/results/paper-unraced: the paper experiments as learned before racing was the default)
+COMMITTED = ("docs/results/paper", "docs/results/paper-unraced", "benchmarks/results/optimizers")
 
 
 def _tracked(*paths: str) -> list[str]:
@@ -680,12 +681,35 @@ def test_every_committed_record_opens(tmp_path: Path) -> None:
         assert doc["absent"] == {}, (name, doc["absent"])
         assert len(doc["evaluations_list"]) == doc["recorded"] == doc["settings"]["recorded"] > 0
         assert doc["parameters"] and doc["objectives"]
-        # as recorded where that path exists (the machine that made it), else under the clone
+        # as recorded where that path exists (the machine that made it), else under the clone;
+        # a path relative to the run (as run.json stores it now) is read under the clone
         task = Path(doc["settings"]["task_file"])
-        assert doc["task"] == (str(task) if task.exists() else f"tasks/{task.name}")
+        if task.is_relative_to(tmp_path.resolve()):
+            assert doc["task"] == task.relative_to(tmp_path.resolve()).as_posix(), name
+        else:
+            assert doc["task"] == (str(task) if task.exists() else f"tasks/{task.name}")
         assert "scenario.json is absent from the record: recomputed" in doc["notes"][0]
     detail = client.get("/api/evaluation", params={"run": names[0], "id": 0})
     assert detail.status_code == 200 and detail.json()["worlds_detail"], detail.text
+
+
+@pytest.mark.slow
+def test_a_raced_record_s_front_is_the_learner_s(tmp_path: Path) -> None:
+    """The committed paper records are raced: an evaluation that succeeded in its one world is
+    not feasible (its worlds cannot show 90 %), so the console's front, feasible count and
+    rows are the learner's (summary.json), not those of the bare rate."""
+    for name in _tracked("docs/results/paper/peg_in_hole/run-0", "tasks"):
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(ROOT / name, tmp_path / name)
+    run = "docs/results/paper/peg_in_hole/run-0"
+    summary = json.loads((ROOT / run / "summary.json").read_text())
+    assert summary["requirement"]["raced_worlds"] == 15
+    doc = console(tmp_path).get("/api/run", params={"path": run}).json()
+    assert sorted(doc["front"]) == sorted(e["id"] for e in summary["front"])
+    assert doc["feasible"] == summary["requirement"]["feasible_evaluations"]
+    lucky = [e for e in doc["evaluations_list"] if e["worlds"] == 1 and e["success_rate"] == 1.0]
+    assert lucky and not any(e["feasible"] for e in lucky)
+    assert doc["requirement"] == 0.9
 
 
 def _clone_of_one_record(into: Path, task_file: str, with_tasks: bool = True) -> str:
@@ -728,7 +752,9 @@ def test_a_record_whose_task_is_gone_shows_its_scenario_absent(tmp_path: Path) -
     assert r.status_code == 200, r.text
     doc = r.json()
     assert "is not found" in doc["absent"]["scenario.json"] and doc["evaluations_list"] == []
-    assert doc["recorded"] == 400 and doc["settings"]["evaluations"] == 400
+    recorded = json.loads((_one_record() / "run.json").read_text())
+    assert doc["recorded"] == recorded["recorded"] > 0
+    assert doc["settings"]["evaluations"] == recorded["evaluations"]
     r = client.get("/api/evaluation", params={"run": name, "id": 0})
     assert r.status_code == 422 and "scenario.json: absent" in r.json()["error"]
 

@@ -4,12 +4,13 @@ validated objective means.
 
     python docs/experiments/validated_hypervolume.py A B [--names a b]
 
-A and B are experiment folders of docs/experiments/paper.py (e.g. docs/results/paper/peg_in_hole
-and runs/paper/peg_in_hole), each holding run-R/validation-known.json. One reference point for
-both (per objective the worst validated value of either plus 10 % of the range), so the two are
-measured alike; the runs are paired by seed (run r is seeded r in both). Prints per run the
-front, how many solutions met the requirement and the hypervolume, then per experiment the
-median and the share of solutions that met it.
+A and B are experiment folders of docs/experiments/paper.py (e.g. docs/results/paper-unraced/
+peg_in_hole, learned before racing was the default, and docs/results/paper/peg_in_hole), each
+holding run-R/validation-known.json. One reference point for both (per objective the worst
+validated value of either plus 10 % of the range), so the two are measured alike; the runs are
+paired by seed (run r is seeded r in both). Prints per run the front, how many solutions met
+the requirement and the hypervolume, then per experiment the median and the share of solutions
+that met it.
 """
 
 from __future__ import annotations
