@@ -30,7 +30,6 @@ from skilang.model import TaskModel
 from skilang.runtime.cli_values import parse_setting
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import EpisodeResult, Rates, run_episode
-from skilang.runtime.robot import NQ
 from skilang.runtime.runner import resolve_settings
 from skilang.runtime.scene import build_scene, place_start
 from skilang.runtime.world import WorldInstance, sample_world
@@ -82,7 +81,8 @@ def replay(
             forcerange[:] = changes[n]
         for _ in range(k):
             step(model, data)
-    return time.perf_counter() - t0, data.qpos[:NQ].copy()
+    assert scene.robot is not None
+    return time.perf_counter() - t0, data.qpos[: scene.robot.arm.n].copy()
 
 
 def main() -> int:

@@ -20,7 +20,7 @@ from skilang.runtime import objects
 from skilang.runtime.gripper import Gripper
 from skilang.runtime.mujoco_state import MujocoStateReader
 from skilang.runtime.objects.base import ORIGIN
-from skilang.runtime.robot import NQ, RobotModel, RobotState
+from skilang.runtime.robot import RobotModel, RobotState
 from skilang.runtime.scene import Scene
 from skilang.runtime.world import WorldInstance, nominal_world
 
@@ -86,7 +86,9 @@ class SimulationBackend:
         self.time = 0.0
         self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
         if dynamics == "mujoco":
-            self._read_state = MujocoStateReader(self.model, self.data, scene.tool_site).read
+            self._read_state = MujocoStateReader(
+                self.model, self.data, scene.tool_site, robot.arm.n
+            ).read
         elif dynamics == "pinocchio":
             self._read_state = self._pinocchio_state
         else:
@@ -95,7 +97,8 @@ class SimulationBackend:
         self.command = Command(
             reference=self.state.position.copy(), rotation=self.state.rotation.copy()
         )
-        self.tau = np.zeros(NQ)
+        self.n = robot.arm.n  # the arm's joints: the scene's first dofs and actuators
+        self.tau = np.zeros(self.n)
         #: What the robot believes: the world model without the randomisation's noise.
         self.belief = nominal_world(task, world)
         #: The objects the robot holds (set by the skills that grasp and release).
@@ -203,7 +206,7 @@ class SimulationBackend:
             cmd.offset = cmd.overlay.step(dt)
         self.state = self._read_state()
         self.tau = self.controller.torques(self.state, cmd, dt)
-        self._ctrl[:NQ] = self.tau
+        self._ctrl[: self.n] = self.tau
 
     def _pinocchio_state(self) -> RobotState:
-        return self.robot.state(self._qpos[:NQ], self._qvel[:NQ])
+        return self.robot.state(self._qpos[: self.n], self._qvel[: self.n])

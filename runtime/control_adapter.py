@@ -20,8 +20,8 @@ class ImpedanceAdapter:
     copying the rest cost ~1.2 µs per step. The nullspace rests at the posture the episode
     started in, so the redundant elbow keeps its configuration instead of drifting."""
 
-    def __init__(self, config: ControllerConfig | None = None) -> None:
-        self.controller = CartesianImpedanceController(config)
+    def __init__(self, robot: RobotModel, config: ControllerConfig | None = None) -> None:
+        self.controller = CartesianImpedanceController(robot.arm, config)
         self.target: ImpedanceTarget | None = None
 
     def torques(self, state: RobotState, command: Command, dt: float) -> np.ndarray:
@@ -44,5 +44,5 @@ class ImpedanceAdapter:
 
 def make_controller(robot: RobotModel, scene: Scene) -> ImpedanceAdapter:
     """The controller factory the episode loop uses."""
-    del robot, scene  # the controller reads everything from the state each step
-    return ImpedanceAdapter()
+    del scene  # the controller reads everything else from the state each step
+    return ImpedanceAdapter(robot)

@@ -143,7 +143,7 @@ def run_episode(
     guard_sq = guard * guard
     timeline = StepTimeline()
     n_control = round(horizon_s / rates.control_dt)
-    recorder = TraceRecorder(data, n_control, scene.free_bodies, scene.robot_geoms)
+    recorder = TraceRecorder(data, n_control, scene.free_bodies, scene.robot_geoms, backend.n)
     k_phys, k_tick = rates.physics_per_control, rates.controls_per_tick
     control_dt = rates.control_dt
     step1, step2, step = mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_step
@@ -242,7 +242,7 @@ def controller_model(scene: Scene) -> RobotModel:
     lumped = tool_inertia(scene.model, scene.data, scene.robot.mount_body)
     inertia = None if lumped.mass <= 0.0 else lumped
     params = () if inertia is None else tuple(np.round(inertia.toDynamicParameters(), 12))
-    key = (scene.robot.mjcf, scene.tool_offset, params)
+    key = (scene.robot.name, scene.robot.mjcf, scene.tool_offset, params)
     if key not in _ROBOTS:
-        _ROBOTS[key] = RobotModel(scene.robot.mjcf, scene.tool_offset, inertia)
+        _ROBOTS[key] = RobotModel(scene.robot, scene.tool_offset, inertia)
     return _ROBOTS[key]

@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from skilang.runtime.robot import NQ, RobotState
+from skilang.runtime.robot import RobotState
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
@@ -70,11 +70,14 @@ class MujocoStateReader:
         model: mujoco.MjModel,
         data: mujoco.MjData,
         site: int,
+        joints: int,
         *,
         jacobian_derivative: bool = False,
     ) -> None:
-        if model.nv < NQ or model.jnt_dofadr[NQ - 1] != NQ - 1:
-            raise ValueError("the arm's 7 joints must be the scene's first degrees of freedom")
+        """`joints`: the arm's (`Arm.n`), the scene's first degrees of freedom."""
+        n = self.n = joints
+        if n < 1 or model.nv < n or model.jnt_dofadr[n - 1] != n - 1:
+            raise ValueError(f"the arm's {n} joints must be the scene's first degrees of freedom")
         self.model, self.data, self.site = model, data, site
         nv = model.nv
         self._full = np.zeros((nv, nv))
@@ -92,14 +95,14 @@ class MujocoStateReader:
         )
         self._body = int(model.site_bodyid[site])
         self.state = RobotState(
-            q=np.zeros(NQ),
-            dq=np.zeros(NQ),
+            q=np.zeros(n),
+            dq=np.zeros(n),
             position=np.zeros(3),
             rotation=np.eye(3),
-            jac=np.zeros((6, NQ)),
+            jac=np.zeros((6, n)),
             djac_dq=np.zeros(6) if jacobian_derivative else None,
-            mass=np.eye(NQ),
-            bias=np.zeros(NQ),
+            mass=np.eye(n),
+            bias=np.zeros(n),
         )
 
     def read(self) -> RobotState:
@@ -128,6 +131,6 @@ class MujocoStateReader:
         if self._derivative and s.djac_dq is not None:
             point = self._site_xpos[self.site]
             mujoco.mj_jacDot(m, d, self._jacp_dot, self._jacr_dot, point, self._body)
-            s.djac_dq[:3] = self._jacp_dot[:, :NQ] @ s.dq
-            s.djac_dq[3:] = self._jacr_dot[:, :NQ] @ s.dq
+            s.djac_dq[:3] = self._jacp_dot[:, : self.n] @ s.dq
+            s.djac_dq[3:] = self._jacr_dot[:, : self.n] @ s.dq
         return s

@@ -265,10 +265,10 @@ def _start_joints(scene: Scene, world: WorldInstance, start: str) -> np.ndarray:
     assert scene.robot is not None
     model, robot = scene.model, scene.robot
     q = np.asarray(world.joints(start), dtype=float).reshape(-1)
-    if q.size != robot.joints:
+    if q.size != robot.arm.n:
         raise StartError(
             f"start '{start}' has {q.size} joint value{'s' if q.size != 1 else ''}; the "
-            f"{robot.name} has {robot.joints} joints"
+            f"{robot.name} has {robot.arm.n} joints"
         )
     for i, value in enumerate(q):
         name = model.joint(i).name or f"joint {i + 1}"

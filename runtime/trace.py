@@ -21,8 +21,6 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from skilang.runtime.robot import NQ
-
 #: Contact force (N) above which the robot side touches something (a held object's weight
 #: stays below it for objects under ~100 g).
 TOUCHDOWN_THRESHOLD_N = 1.0
@@ -116,8 +114,14 @@ def _window_peak(force: np.ndarray, t: np.ndarray, onset: int) -> tuple[float, f
     return float(force[k]), float(t[k])
 
 
-# Column layout of the recorder's block: one row per control step.
-_T, _TOOL, _REF, _WRENCH, _CONTACT, _TAU, _Q, _DQ, _OBJECTS = 0, 1, 4, 7, 13, 16, 23, 30, 37
+# Column layout of the recorder's block, one row per control step: then the arm's n torques,
+# positions and velocities (from _TAU: `_joint_columns`), then the free objects' poses.
+_T, _TOOL, _REF, _WRENCH, _CONTACT, _TAU = 0, 1, 4, 7, 13, 16
+
+
+def _joint_columns(n: int) -> tuple[int, int, int]:
+    """Where the positions, the velocities and the objects start in a block of n joints."""
+    return _TAU + n, _TAU + 2 * n, _TAU + 3 * n
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
@@ -183,6 +187,9 @@ def _record(
     xquat: np.ndarray,
     bodies: np.ndarray,
     block: np.ndarray,
+    q_at: int,
+    dq_at: int,
+    objects_at: int,
 ) -> None:
     row = block[n]
     row[_T] = t
@@ -191,17 +198,17 @@ def _record(
         row[_REF + i] = reference[i] + offset[i]
     for i in range(6):
         row[_WRENCH + i] = wrench[i]
-    for i in range(7):
+    for i in range(q_at - _TAU):  # the arm's joints, as the block was laid out for
         row[_TAU + i] = tau[i]
-        row[_Q + i] = qpos[i]
-        row[_DQ + i] = qvel[i]
+        row[q_at + i] = qpos[i]
+        row[dq_at + i] = qvel[i]
     k = bodies.shape[0]
     for j in range(k):
         b = bodies[j]
         for i in range(3):
-            row[_OBJECTS + 3 * j + i] = xpos[b, i]
+            row[objects_at + 3 * j + i] = xpos[b, i]
         for i in range(4):
-            row[_OBJECTS + 3 * k + 4 * j + i] = xquat[b, i]
+            row[objects_at + 3 * k + 4 * j + i] = xquat[b, i]
 
 
 class TraceRecorder:
@@ -209,7 +216,8 @@ class TraceRecorder:
 
     `free_bodies`: object name -> MuJoCo body id of the simulated free objects;
     `robot_geoms`: 1 for each robot-side geom id (`Scene.robot_geoms`), else 0: read at every
-    step, so a grasp that changes it in place counts from the next step on.
+    step, so a grasp that changes it in place counts from the next step on; `joints`: the
+    arm's (`Arm.n`), its torques, positions and velocities recorded.
     The trace's arrays are column views of one block (a row per step).
     """
 
@@ -219,21 +227,23 @@ class TraceRecorder:
         steps: int,
         free_bodies: dict[str, int],
         robot_geoms: np.ndarray,
+        joints: int,
     ) -> None:
-        k = len(free_bodies)
-        block = self._block = np.zeros((steps, _OBJECTS + 7 * k))
-        quats = _OBJECTS + 3 * k
+        k, n = len(free_bodies), joints
+        q_at, dq_at, objects_at = self._columns = _joint_columns(n)
+        block = self._block = np.zeros((steps, objects_at + 7 * k))
+        quats = objects_at + 3 * k
         self.trace = Trace(
             t=block[:, _T],
             tool=block[:, _TOOL : _TOOL + 3],
             reference=block[:, _REF : _REF + 3],
             wrench=block[:, _WRENCH : _WRENCH + 6],
             contact=block[:, _CONTACT : _CONTACT + 3],
-            tau=block[:, _TAU : _TAU + NQ],
-            q=block[:, _Q : _Q + NQ],
-            dq=block[:, _DQ : _DQ + NQ],
+            tau=block[:, _TAU : _TAU + n],
+            q=block[:, q_at : q_at + n],
+            dq=block[:, dq_at : dq_at + n],
             objects={
-                name: block[:, _OBJECTS + 3 * i : _OBJECTS + 3 * i + 3]
+                name: block[:, objects_at + 3 * i : objects_at + 3 * i + 3]
                 for i, name in enumerate(free_bodies)
             },
             orientations={
@@ -279,6 +289,7 @@ class TraceRecorder:
             self._xquat,
             self._bodies,
             self._block,
+            *self._columns,
         )
         return _write_contact(self._data, self._pyramidal, self._robot_geoms, self._block, n)
 

@@ -143,7 +143,7 @@ def test_a_held_object_s_finger_contacts_are_internal() -> None:
     _settle(model, data)
     assert data.ncon >= 2 and data.qpos[2] == pytest.approx(0.5, abs=2e-3)  # it is clamped
     side = _robot_side(model, "left", "right")
-    recorder = TraceRecorder(data, 2, {}, side)
+    recorder = TraceRecorder(data, 2, {}, side, 0)  # no arm
     recorder.record(0, 0.0, *(np.zeros(3),) * 3, np.zeros(6), np.zeros(7))
     side[model.geom("held").id] = 1  # grasped: changed in place, read at the next step
     recorder.record(1, 0.002, *(np.zeros(3),) * 3, np.zeros(6), np.zeros(7))
@@ -178,7 +178,7 @@ def test_the_kernel_agrees_with_mj_contact_force(cone: str, steps: int, side: li
 def test_the_recorder_refuses_a_robot_side_of_the_wrong_shape() -> None:
     model, data = _model(PEG_ON_BOX)
     with pytest.raises(ValueError, match="one entry per geom"):
-        TraceRecorder(data, 1, {}, np.zeros(model.ngeom + 1, dtype=np.uint8))
+        TraceRecorder(data, 1, {}, np.zeros(model.ngeom + 1, dtype=np.uint8), 0)
 
 
 # ---- the touchdown peak -------------------------------------------------------------------

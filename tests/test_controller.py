@@ -29,16 +29,10 @@ from skilang.runtime.control import (
     pose_error,
 )
 from skilang.runtime.control.context import ControlContext
-from skilang.runtime.robot import (
-    HOME,
-    IIWA14_XML,
-    POSITION_LIMITS,
-    TORQUE_LIMITS,
-    VELOCITY_LIMITS,
-    RobotModel,
-    RobotState,
-)
+from skilang.runtime.robot import IIWA14, RobotModel, RobotState
 
+#: the iiwa 14's arm as its model file describes it
+ARM = IIWA14.arm
 DT = 0.002  # control period, s
 PHYSICS_PER_CONTROL = 2  # MuJoCo steps (1 ms) per control step
 AGREE_RTOL = 1e-4
@@ -52,7 +46,7 @@ def robot() -> RobotModel:
 
 @pytest.fixture(scope="module")
 def mj_model() -> mujoco.MjModel:
-    model = mujoco.MjModel.from_xml_path(str(IIWA14_XML))
+    model = mujoco.MjModel.from_xml_path(str(IIWA14.mjcf))
     assert model.opt.timestep == pytest.approx(0.001)
     return model
 
@@ -67,31 +61,45 @@ def rel_err(x: np.ndarray, ref: np.ndarray) -> float:
 
 def test_target_validation() -> None:
     with pytest.raises(ValueError, match="damping_factor"):
-        ImpedanceTarget(np.zeros(3), np.eye(3), damping_factor=3.0)
+        ImpedanceTarget(np.zeros(3), np.eye(3), damping_factor=3.0, rest_posture=ARM.home)
     with pytest.raises(ValueError, match="damping_factor"):
-        ImpedanceTarget(np.zeros(3), np.eye(3), damping_factor=0.001)
+        ImpedanceTarget(np.zeros(3), np.eye(3), damping_factor=0.001, rest_posture=ARM.home)
     with pytest.raises(ValueError, match="rotation"):
-        ImpedanceTarget(np.zeros(3), 2.0 * np.eye(3))
+        ImpedanceTarget(np.zeros(3), 2.0 * np.eye(3), rest_posture=ARM.home)
     with pytest.raises(ValueError, match="rotation"):
-        ImpedanceTarget(np.zeros(3), np.diag([1.0, 1.0, -1.0]))
+        ImpedanceTarget(np.zeros(3), np.diag([1.0, 1.0, -1.0]), rest_posture=ARM.home)
     with pytest.raises(ValueError, match="translational_stiffness"):
-        ImpedanceTarget(np.zeros(3), np.eye(3), translational_stiffness=[1.0, -1.0, 0.0])
+        ImpedanceTarget(
+            np.zeros(3), np.eye(3), translational_stiffness=[1.0, -1.0, 0.0], rest_posture=ARM.home
+        )
 
 
 def test_damping_law_and_floor() -> None:
-    peg = ImpedanceTarget(np.zeros(3), np.eye(3), translational_stiffness=[500, 500, 0])
+    peg = ImpedanceTarget(
+        np.zeros(3), np.eye(3), translational_stiffness=[500, 500, 0], rest_posture=ARM.home
+    )
     floor = 2.0 * np.sqrt(500.0)
     # K = 0 along z (force control) still gets ~2 sqrt(500) N s/m (REFERENCE section 6).
     assert peg.damping()[:3] == pytest.approx([floor, floor, floor])
     assert peg.damping()[3:] == pytest.approx(2.0 * np.sqrt(50.0) * np.ones(3))
-    push = ImpedanceTarget(np.zeros(3), np.eye(3), translational_stiffness=700.0)
+    push = ImpedanceTarget(
+        np.zeros(3), np.eye(3), translational_stiffness=700.0, rest_posture=ARM.home
+    )
     assert push.damping()[:3] == pytest.approx(2.0 * np.sqrt(700.0) * np.ones(3))
     stiff = ImpedanceTarget(
-        np.zeros(3), np.eye(3), translational_stiffness=4000.0, damping_factor=0.5
+        np.zeros(3),
+        np.eye(3),
+        translational_stiffness=4000.0,
+        damping_factor=0.5,
+        rest_posture=ARM.home,
     )
     assert stiff.damping()[:3] == pytest.approx(np.sqrt(4000.0) * np.ones(3))
     pure = ImpedanceTarget(
-        np.zeros(3), np.eye(3), translational_stiffness=[500, 500, 0], translational_damping_floor=0
+        np.zeros(3),
+        np.eye(3),
+        translational_stiffness=[500, 500, 0],
+        translational_damping_floor=0,
+        rest_posture=ARM.home,
     )
     assert pure.damping()[:3] == pytest.approx([floor, floor, 0.0])
 
@@ -103,7 +111,9 @@ def test_pose_error_is_world_axis_angle(robot: RobotModel) -> None:
         w = rng.normal(size=3)
         w *= rng.uniform(0.0, 3.0) / np.linalg.norm(w)  # angle < pi
         dp = rng.normal(size=3)
-        target = ImpedanceTarget(state.position + dp, pin.exp3(w) @ state.rotation)
+        target = ImpedanceTarget(
+            state.position + dp, pin.exp3(w) @ state.rotation, rest_posture=ARM.home
+        )
         e = pose_error(state.position, state.rotation, target)
         assert e[:3] == pytest.approx(dp, abs=1e-12)
         assert e[3:] == pytest.approx(w, abs=1e-9)
@@ -111,7 +121,7 @@ def test_pose_error_is_world_axis_angle(robot: RobotModel) -> None:
 
 def test_wrench_formula(robot: RobotModel) -> None:
     rng = np.random.default_rng(4)
-    state = robot.state(HOME + rng.uniform(-0.3, 0.3, 7), rng.uniform(-0.5, 0.5, 7))
+    state = robot.state(ARM.home + rng.uniform(-0.3, 0.3, 7), rng.uniform(-0.5, 0.5, 7))
     target = ImpedanceTarget(
         state.position + np.array([0.01, -0.02, 0.03]),
         pin.exp3(np.array([0.05, 0.0, -0.1])) @ state.rotation,
@@ -119,6 +129,7 @@ def test_wrench_formula(robot: RobotModel) -> None:
         rotational_stiffness=[20, 40, 60],
         damping_factor=0.7,
         wrench=[1, 2, -3, 0.1, 0.2, 0.3],
+        rest_posture=ARM.home,
     )
     k = np.r_[300, 500, 0, 20, 40, 60.0]
     d = np.maximum(0.7 * 2 * np.sqrt(k), np.r_[np.full(3, 2 * np.sqrt(500)), np.zeros(3)])
@@ -141,15 +152,17 @@ def test_unconstrained_optimum_is_the_impedance_law(robot: RobotModel) -> None:
     rng = np.random.default_rng(5)
     for weight in (1e-3, 1e-2, 1.0):
         ctrl = CartesianImpedanceController(
-            ControllerConfig(regularization=0.0, posture_weight=weight)
+            ARM, ControllerConfig(regularization=0.0, posture_weight=weight)
         )
         for _ in range(20):
-            state = robot.state(rng.uniform(-0.7, 0.7, 7) * POSITION_LIMITS, rng.normal(0, 0.1, 7))
+            state = robot.state(
+                rng.uniform(-0.7, 0.7, 7) * ARM.position_upper, rng.normal(0, 0.1, 7)
+            )
             target = ImpedanceTarget(
                 state.position + rng.normal(0, 0.005, 3),
                 state.rotation,
                 nullspace_stiffness=rng.uniform(0, 20),
-                rest_posture=HOME,
+                rest_posture=ARM.home,
             )
             ctrl.reset()
             ctrl.compute(state, target, DT)
@@ -190,14 +203,16 @@ def test_joint_position_bound_is_safe_and_tight(robot: RobotModel) -> None:
     """For viable states the bound keeps the state viable (and is the largest such
     acceleration); for non-viable ones it asks for the braking deceleration."""
     brake, margin = 10.0, 0.05
-    lim = JointPositionLimit(margin=margin, braking_acceleration=brake)
+    lim = JointPositionLimit(
+        ARM.position_lower, ARM.position_upper, margin=margin, braking_acceleration=brake
+    )
     ctx = ControlContext(np.zeros(7))
     rng = np.random.default_rng(7)
-    upper = POSITION_LIMITS - margin
+    upper = ARM.position_upper - margin
     viable_seen = unviable_seen = 0
     for _ in range(300):
         q = upper - rng.uniform(-0.01, 0.4, 7)
-        v = rng.uniform(-1.0, 1.0, 7) * VELOCITY_LIMITS
+        v = rng.uniform(-1.0, 1.0, 7) * ARM.velocity_limits
         ctx.update(robot.state(np.clip(q, -3.0, 3.0), v), DT, None)
         ctx.state.q = q  # type: ignore[union-attr]  # allow states beyond the range
         lim.compute_bounds(ctx)
@@ -216,10 +231,10 @@ def test_joint_position_bound_is_safe_and_tight(robot: RobotModel) -> None:
 
 
 def test_joint_velocity_bound_is_safe(robot: RobotModel) -> None:
-    lim = JointVelocityLimit(scale=0.95)
+    lim = JointVelocityLimit(ARM.velocity_limits, scale=0.95)
     ctx = ControlContext(np.zeros(7))
     rng = np.random.default_rng(8)
-    vlim = 0.95 * VELOCITY_LIMITS
+    vlim = 0.95 * ARM.velocity_limits
     for _ in range(300):
         v = rng.uniform(-1.0, 1.0, 7) * vlim
         ctx.update(robot.state(rng.uniform(-2, 2, 7), v), DT, None)
@@ -236,8 +251,8 @@ def random_case(
     rng: np.random.Generator, kind: str, robot: RobotModel, probe: CartesianImpedanceController
 ) -> tuple[RobotState, ImpedanceTarget, np.ndarray | None]:
     """A random state / target / previous torque meant to activate the limits of `kind`."""
-    q = rng.uniform(-0.85, 0.85, 7) * (POSITION_LIMITS - 0.05)
-    dq = rng.uniform(-0.4, 0.4, 7) * VELOCITY_LIMITS
+    q = rng.uniform(-0.85, 0.85, 7) * (ARM.position_upper - 0.05)
+    dq = rng.uniform(-0.4, 0.4, 7) * ARM.velocity_limits
     offset, kt = rng.normal(0, 0.05, 3), rng.uniform(0, 1500, 3)
     rot_offset, kr = rng.normal(0, 0.2, 3), rng.uniform(0, 150, 3)
     if kind == "torque":
@@ -246,12 +261,12 @@ def random_case(
     elif kind == "velocity":
         j = rng.choice(7, size=int(rng.integers(1, 4)), replace=False)
         dq[j] = rng.choice([-1, 1], j.size) * rng.uniform(0.85, 1.0, j.size) * 0.95
-        dq[j] *= VELOCITY_LIMITS[j]
+        dq[j] *= ARM.velocity_limits[j]
     elif kind == "position":
         j = rng.choice(7, size=int(rng.integers(1, 3)), replace=False)
         sign = rng.choice([-1, 1], j.size)
-        q[j] = sign * (POSITION_LIMITS[j] - 0.05 - rng.uniform(0.0, 0.2, j.size))
-        dq[j] = sign * rng.uniform(0.2, 0.9, j.size) * VELOCITY_LIMITS[j]
+        q[j] = sign * (ARM.position_upper[j] - 0.05 - rng.uniform(0.0, 0.2, j.size))
+        dq[j] = sign * rng.uniform(0.2, 0.9, j.size) * ARM.velocity_limits[j]
     state = robot.state(q, dq)
     target = ImpedanceTarget(
         state.position + offset,
@@ -260,15 +275,15 @@ def random_case(
         rotational_stiffness=kr,
         damping_factor=rng.uniform(0.01, 2.0),
         wrench=rng.uniform(-15, 15, 6) * np.r_[1, 1, 1, 0.2, 0.2, 0.2],
-        rest_posture=rng.uniform(-0.5, 0.5, 7) * POSITION_LIMITS,
+        rest_posture=rng.uniform(-0.5, 0.5, 7) * ARM.position_upper,
         nullspace_stiffness=rng.uniform(0, 30),
     )
     tau_prev = None
     if kind == "rate":
         probe.reset()
         tau = probe.compute(state, target, DT)
-        noise = rng.uniform(-0.03, 0.03, 7) * TORQUE_LIMITS
-        tau_prev = np.clip(tau + noise, -TORQUE_LIMITS, TORQUE_LIMITS)
+        noise = rng.uniform(-0.03, 0.03, 7) * ARM.torque_limits
+        tau_prev = np.clip(tau + noise, -ARM.torque_limits, ARM.torque_limits)
     return state, target, tau_prev
 
 
@@ -304,14 +319,14 @@ def test_osqp_agrees_with_cvxpy(robot: RobotModel) -> None:
     rng = np.random.default_rng(0)
     pairs = {
         rate: (
-            CartesianImpedanceController(ControllerConfig(fast_path=False, torque_rate=rate)),
+            CartesianImpedanceController(ARM, ControllerConfig(fast_path=False, torque_rate=rate)),
             CartesianImpedanceController(
-                ControllerConfig(fast_path=False, torque_rate=rate, backend="cvxpy")
+                ARM, ControllerConfig(fast_path=False, torque_rate=rate, backend="cvxpy")
             ),
         )
         for rate in (RATE, 1e6)
     }
-    probe = CartesianImpedanceController()
+    probe = CartesianImpedanceController(ARM)
     n_cases = 600
     errors: list[float] = []
     tau_errors: list[float] = []  # same measure on the torques (Nm)
@@ -366,8 +381,8 @@ def test_osqp_agrees_with_cvxpy(robot: RobotModel) -> None:
 
 def gentle_case(rng: np.random.Generator, robot: RobotModel) -> tuple[RobotState, ImpedanceTarget]:
     """A random state and a nearby target: usually no row active (the fast path)."""
-    q = rng.uniform(-0.8, 0.8, 7) * POSITION_LIMITS
-    state = robot.state(q, rng.uniform(-0.05, 0.05, 7) * VELOCITY_LIMITS)
+    q = rng.uniform(-0.8, 0.8, 7) * ARM.position_upper
+    state = robot.state(q, rng.uniform(-0.05, 0.05, 7) * ARM.velocity_limits)
     target = ImpedanceTarget(
         state.position + rng.normal(0, 0.003, 3),
         pin.exp3(rng.normal(0, 0.01, 3)) @ state.rotation,
@@ -382,9 +397,9 @@ def test_fast_path_equals_qp_solution(robot: RobotModel) -> None:
     """Where no row is active, the closed-form x* is the QP's solution: it matches OSQP and
     cvxpy solving the full QP."""
     rng = np.random.default_rng(1)
-    fast = CartesianImpedanceController()
-    osqp_ctrl = CartesianImpedanceController(ControllerConfig(fast_path=False))
-    cvx_ctrl = CartesianImpedanceController(ControllerConfig(fast_path=False, backend="cvxpy"))
+    fast = CartesianImpedanceController(ARM)
+    osqp_ctrl = CartesianImpedanceController(ARM, ControllerConfig(fast_path=False))
+    cvx_ctrl = CartesianImpedanceController(ARM, ControllerConfig(fast_path=False, backend="cvxpy"))
     n_fast = 0
     for _ in range(150):
         state, target = gentle_case(rng, robot)
@@ -411,9 +426,9 @@ def test_fused_kernel_equals_the_per_term_path(robot: RobotModel) -> None:
     """The fused step (one compiled call) and the generic path (one call per task and limit)
     compute the same step: the same torques, rows and QP on every kind of random case."""
     rng = np.random.default_rng(7)
-    fused = CartesianImpedanceController()
-    generic = CartesianImpedanceController(ControllerConfig(fused=False))
-    probe = CartesianImpedanceController()
+    fused = CartesianImpedanceController(ARM)
+    generic = CartesianImpedanceController(ARM, ControllerConfig(fused=False))
+    probe = CartesianImpedanceController(ARM)
     paths: collections.Counter[str] = collections.Counter()
     for i in range(300):
         if i % 6 == 5:
@@ -458,9 +473,9 @@ def test_log3_matches_pinocchio() -> None:
 def test_infeasible_limits_are_relaxed_by_priority(robot: RobotModel) -> None:
     """A torque-rate box that contradicts the velocity rows: the rate limit is dropped (and
     reported), the velocity rows still hold."""
-    state = robot.state(HOME, 0.93 * VELOCITY_LIMITS * np.r_[0, 0, 0, 0, 0, 0, 1.0])
+    state = robot.state(ARM.home, 0.93 * ARM.velocity_limits * np.r_[0, 0, 0, 0, 0, 0, 1.0])
     target = ImpedanceTarget.hold(state)
-    ctrl = CartesianImpedanceController()
+    ctrl = CartesianImpedanceController(ARM)
     ctrl.reset()
     tau = ctrl.compute(state, target, DT)
     # Demand a torque on joint 7 that accelerates it further, inside a 2 Nm rate box.
@@ -468,22 +483,22 @@ def test_infeasible_limits_are_relaxed_by_priority(robot: RobotModel) -> None:
     ctrl.compute(state, target, DT)
     d = ctrl.diagnostics
     assert d.path == "relaxed" and d.dropped == ("torque_rate",) and d.limit_active
-    assert state.dq[6] + DT * d.ddq[6] <= 0.95 * VELOCITY_LIMITS[6] + 1e-9
+    assert state.dq[6] + DT * d.ddq[6] <= 0.95 * ARM.velocity_limits[6] + 1e-9
 
 
 def test_solver_failure_falls_back_to_clipped_optimum(robot: RobotModel) -> None:
     """OSQP limited to one iteration fails at every level: the controller returns x* clipped
     into the acceleration rows and clips the torque (path "fallback")."""
-    state = robot.state(HOME, 0.94 * VELOCITY_LIMITS * np.r_[0, 0, 0, 0, 0, 0, 1.0])
+    state = robot.state(ARM.home, 0.94 * ARM.velocity_limits * np.r_[0, 0, 0, 0, 0, 0, 1.0])
     target = ImpedanceTarget.hold(state, rotational_stiffness=150.0)
     target.rotation = pin.exp3(np.array([0.0, 0.0, 0.5])) @ target.rotation
-    ctrl = CartesianImpedanceController(ControllerConfig(osqp_settings={"max_iter": 1}))
+    ctrl = CartesianImpedanceController(ARM, ControllerConfig(osqp_settings={"max_iter": 1}))
     tau = ctrl.compute(state, target, DT)
     d = ctrl.diagnostics
     assert d.path == "fallback" and d.limit_active
     vel = ctrl.limits[3]
     assert np.all(d.ddq <= vel.upper + 1e-12) and np.all(d.ddq >= vel.lower - 1e-12)
-    assert np.all(np.abs(tau) <= TORQUE_LIMITS)
+    assert np.all(np.abs(tau) <= ARM.torque_limits)
 
 
 # ------------------------------------------------------------------------------------------
@@ -516,7 +531,7 @@ def simulate(
     *,
     update: Callable[[ImpedanceTarget, float], None] | None = None,
     force: np.ndarray | None = None,
-    q0: np.ndarray = HOME,
+    q0: np.ndarray = ARM.home,
 ) -> Episode:
     """Physics 1 ms, control every 2 ms (data.ctrl = tau clipped to the limits); `force` (N,
     world) acts on link7 at the flange point through xfrc_applied."""
@@ -541,7 +556,7 @@ def simulate(
         ep.compute_us.append(d.compute_time_us)
         ep.tau.append(tau)
         ep.tau_clip.append(d.tau_clip)
-        data.ctrl[:] = np.clip(tau, -TORQUE_LIMITS, TORQUE_LIMITS)
+        data.ctrl[:] = np.clip(tau, -ARM.torque_limits, ARM.torque_limits)
         for _ in range(PHYSICS_PER_CONTROL):
             if force is not None:
                 # xfrc_applied acts at the body's centre of mass: add the moment of moving it
@@ -552,12 +567,12 @@ def simulate(
                 )
             mujoco.mj_step(model, data)
             np.maximum(q_max, np.abs(data.qpos), out=q_max)
-            dq_ratio = max(dq_ratio, float(np.max(np.abs(data.qvel) / VELOCITY_LIMITS)))
+            dq_ratio = max(dq_ratio, float(np.max(np.abs(data.qvel) / ARM.velocity_limits)))
     mujoco.mj_forward(model, data)
     ep.final = robot.state(data.qpos.copy(), data.qvel.copy())
     ep.q_max, ep.dq_ratio = q_max, dq_ratio
-    ep.q_ratio = float(np.max(q_max / POSITION_LIMITS))
-    ep.tau_ratio = float(np.max(np.abs(np.array(ep.tau)) / TORQUE_LIMITS))
+    ep.q_ratio = float(np.max(q_max / ARM.position_upper))
+    ep.tau_ratio = float(np.max(np.abs(np.array(ep.tau)) / ARM.torque_limits))
     return ep
 
 
@@ -584,7 +599,7 @@ def summary(name: str, ep: Episode) -> str:
 
 
 def test_start_pose(robot: RobotModel) -> None:
-    state = robot.state(HOME, np.zeros(7))
+    state = robot.state(ARM.home, np.zeros(7))
     assert state.position == pytest.approx([0.58, 0.0, 0.25], abs=0.005)
     assert state.rotation[:, 2] == pytest.approx([0.0, 0.0, -1.0], abs=1e-5)  # flange z down
 
@@ -597,8 +612,8 @@ def test_static_force_displaces_by_f_over_k(
     mj_model: mujoco.MjModel, robot: RobotModel, force: tuple[float, ...], stiffness: float
 ) -> None:
     """(a) a static force on the flange moves it by F / K at steady state (within 10 %)."""
-    ctrl = CartesianImpedanceController()
-    start = robot.state(HOME, np.zeros(7))
+    ctrl = CartesianImpedanceController(ARM)
+    start = robot.state(ARM.home, np.zeros(7))
     target = ImpedanceTarget.hold(start, translational_stiffness=stiffness)
     f = np.array(force)
     ep = simulate(mj_model, robot, ctrl, target, 3.0, force=f)
@@ -618,8 +633,8 @@ def test_linear_move_reaches_target(
     mj_model: mujoco.MjModel, robot: RobotModel, direction: tuple[float, ...]
 ) -> None:
     """(b) a 0.3 m move, the reference interpolated at 0.1 m/s, ends within 2 mm and settles."""
-    ctrl = CartesianImpedanceController()
-    start = robot.state(HOME, np.zeros(7))
+    ctrl = CartesianImpedanceController(ARM)
+    start = robot.state(ARM.home, np.zeros(7))
     target = ImpedanceTarget.hold(start, translational_stiffness=500.0)
     p0 = start.position.copy()
     goal = p0 + 0.3 * np.array(direction) / np.linalg.norm(direction)
@@ -643,8 +658,8 @@ def test_aggressive_target_respects_velocity_and_torque_rate(
 ) -> None:
     """(c) a 0.45 m target jump at 2000 N/m: the velocity rows and the torque-rate rows are
     active, the joints stay within their limits, and the arm still arrives."""
-    ctrl = CartesianImpedanceController()
-    start = robot.state(HOME, np.zeros(7))
+    ctrl = CartesianImpedanceController(ARM)
+    start = robot.state(ARM.home, np.zeros(7))
     target = ImpedanceTarget.hold(start, translational_stiffness=2000.0, rotational_stiffness=150.0)
     target.position[:] = start.position + np.array([-0.1, 0.35, 0.25])
     ep = simulate(mj_model, robot, ctrl, target, 2.0)
@@ -662,18 +677,19 @@ def test_rotation_past_the_joint_range_respects_position_limits(
 ) -> None:
     """(c) a reference turned 178 deg about the flange axis drives joints into their position
     rows; no joint passes its limit (the rows keep a 0.05 rad margin)."""
-    ctrl = CartesianImpedanceController()
-    start = robot.state(HOME, np.zeros(7))
+    ctrl = CartesianImpedanceController(ARM)
+    start = robot.state(ARM.home, np.zeros(7))
     target = ImpedanceTarget(
         start.position,
         start.rotation @ pin.exp3(np.array([0.0, 0.0, np.deg2rad(178.0)])),
         rotational_stiffness=150.0,
+        rest_posture=ARM.home,
     )
     ep = simulate(mj_model, robot, ctrl, target, 2.0)
     print(summary("rotate", ep))
     active = collections.Counter(a for step in ep.active for a in step)
     assert active["joint_position"] > 10 and active["joint_velocity"] > 10
-    assert np.all(ep.q_max <= POSITION_LIMITS - 0.05 + 2e-3), ep.q_max
+    assert np.all(ep.q_max <= ARM.position_upper - 0.05 + 2e-3), ep.q_max
     assert_within_limits(ep)
     assert ep.paths.count("relaxed") <= 0.02 * len(ep.paths)
 
@@ -688,8 +704,8 @@ from skilang.runtime.control.problem import QPProblem
 from skilang.runtime.control.qp import OsqpBackend
 
 endless = {"max_iter": 2_000_000_000, "check_termination": 0, "polishing": False}
-backend = OsqpBackend(endless)
-qp = QPProblem()
+backend = OsqpBackend(7, endless)
+qp = QPProblem(7)
 qp.reset(np.eye(7))
 qp.P[:] = np.eye(7)
 qp.q[:] = 1.0

@@ -14,18 +14,12 @@ import pytest
 from skilang.runtime import contact, plugins
 from skilang.runtime.gripper import Gripper
 from skilang.runtime.mujoco_state import MujocoStateReader
-from skilang.runtime.robot import (
-    HOME,
-    IIWA14,
-    IIWA14_XML,
-    NQ,
-    POSITION_LIMITS,
-    VELOCITY_LIMITS,
-    RobotModel,
-)
+from skilang.runtime.robot import IIWA14, RobotModel
 from skilang.runtime.tool_inertia import tool_inertia
 from skilang.runtime.tools import FLANGE_Z, GRIPPER_MAX_FORCE, MountedTool, gripper
 
+#: the iiwa 14's arm as its model file describes it
+ARM = IIWA14.arm
 TOL = 1e-8
 PEG_RADIUS, PEG_LENGTH, PEG_MASS = 0.005, 0.060, 0.05  # m, m, kg
 GRASP_BELOW_TOP = 0.015  # m: the pads' centre below the peg's top face
@@ -36,8 +30,8 @@ def arm_with_gripper(
 ) -> tuple[mujoco.MjModel, mujoco.MjData, MountedTool]:
     """The iiwa with the gripper on link 7 and a `tool_tip` site at the grasp centre, built as
     the scene does (the builder needs no task). With `blocker_width` (m), a box fixture of that
-    width along the fingers' closing axis sits between the pads with the arm at HOME."""
-    spec = mujoco.MjSpec.from_file(str(IIWA14_XML))
+    width along the fingers' closing axis sits between the pads with the arm at ARM.home."""
+    spec = mujoco.MjSpec.from_file(str(IIWA14.mjcf))
     mount = spec.body(IIWA14.mount_body)
     tool = gripper(mount, None, None, "arm")  # type: ignore[arg-type]
     tip = mount.add_site()
@@ -46,7 +40,7 @@ def arm_with_gripper(
     if blocker_width is not None:
         model = spec.compile()
         data = mujoco.MjData(model)
-        data.qpos[:NQ] = HOME
+        data.qpos[: ARM.n] = ARM.home
         mujoco.mj_forward(model, data)
         body = spec.worldbody.add_body()
         body.pos = data.site_xpos[model.site("tool_tip").id].tolist()
@@ -61,12 +55,12 @@ def arm_with_gripper(
 
 
 def held_step(model: mujoco.MjModel, data: mujoco.MjData, n: int) -> None:
-    """`n` physics steps with the arm held at HOME by its motors (gravity compensation and a
+    """`n` physics steps with the arm held at ARM.home by its motors (gravity compensation and a
     stiff joint PD), so that only the fingers and objects move."""
     for _ in range(n):
         mujoco.mj_step1(model, data)
-        q, dq = data.qpos[:NQ], data.qvel[:NQ]
-        data.ctrl[:NQ] = data.qfrc_bias[:NQ] + 2000.0 * (HOME - q) - 50.0 * dq
+        q, dq = data.qpos[: ARM.n], data.qvel[: ARM.n]
+        data.ctrl[: ARM.n] = data.qfrc_bias[: ARM.n] + 2000.0 * (ARM.home - q) - 50.0 * dq
         mujoco.mj_step2(model, data)
 
 
@@ -92,14 +86,14 @@ def test_gripper_mounts_on_the_iiwa_and_squeezes_with_the_commanded_force() -> N
     model, data, tool = arm_with_gripper(blocker_width=0.02)
     assert tool.gripper is not None and tool.carries is None
     # the arm's dofs stay the scene's first 7 (the state reader checks it)
-    MujocoStateReader(model, data, model.site("tool_tip").id)
-    assert model.nu == NQ + 2 and model.nv == NQ + 2
+    MujocoStateReader(model, data, model.site("tool_tip").id, ARM.n)
+    assert model.nu == ARM.n + 2 and model.nv == ARM.n + 2
     subtree = model.body_subtreemass[model.body("gripper/base").id]
     print(f"gripper mass {subtree:.3f} kg")
     assert 0.6 <= subtree <= 0.9
     assert_holds_by_contact_only(model)
     # the tool point is the grasp centre, between the pads
-    data.qpos[:NQ] = HOME
+    data.qpos[: ARM.n] = ARM.home
     mujoco.mj_forward(model, data)
     pads = np.array([data.geom_xpos[model.geom(p).id] for p in tool.gripper.pads])
     centre = data.site_xpos[model.site("tool_tip").id]
@@ -135,7 +129,7 @@ def test_fingers_close_fully_on_nothing() -> None:
     model, data, tool = arm_with_gripper()
     assert tool.gripper is not None
     grip = Gripper(model, data, tool.gripper)
-    data.qpos[:NQ] = HOME
+    data.qpos[: ARM.n] = ARM.home
     grip.close()
     held_step(model, data, 600)
     assert grip.width() == pytest.approx(0.0, abs=1e-4)
@@ -163,24 +157,24 @@ def test_pinocchio_with_the_lumped_gripper_equals_mujoco() -> None:
         robot = RobotModel(tool_offset=tool.length, tool_inertia=inertia)
         bare = RobotModel(tool_offset=tool.length)
         for _ in range(30):
-            q = rng.uniform(-0.95, 0.95, NQ) * POSITION_LIMITS
-            dq = rng.uniform(-1, 1, NQ) * VELOCITY_LIMITS
-            data.qpos[:NQ], data.qvel[:NQ] = q, dq
-            data.qvel[NQ:] = 0.0
+            q = rng.uniform(-0.95, 0.95, ARM.n) * ARM.position_upper
+            dq = rng.uniform(-1, 1, ARM.n) * ARM.velocity_limits
+            data.qpos[: ARM.n], data.qvel[: ARM.n] = q, dq
+            data.qvel[ARM.n :] = 0.0
             mujoco.mj_forward(model, data)
             mujoco.mj_fullM(model, data, full)
             mujoco.mj_jacSite(model, data, jacp, jacr, site)
             state = robot.state(q, dq)
-            assert np.abs(state.mass - full[:NQ, :NQ]).max() <= TOL
-            assert np.abs(state.bias - data.qfrc_bias[:NQ]).max() <= TOL
-            assert np.abs(state.jac - np.vstack([jacp, jacr])[:, :NQ]).max() <= TOL
+            assert np.abs(state.mass - full[: ARM.n, : ARM.n]).max() <= TOL
+            assert np.abs(state.bias - data.qfrc_bias[: ARM.n]).max() <= TOL
+            assert np.abs(state.jac - np.vstack([jacp, jacr])[:, : ARM.n]).max() <= TOL
             assert np.abs(state.position - data.site_xpos[site]).max() <= TOL
             without = bare.state(q, dq)
             worst_bare["mass"] = max(
-                worst_bare["mass"], np.abs(without.mass - full[:NQ, :NQ]).max()
+                worst_bare["mass"], np.abs(without.mass - full[: ARM.n, : ARM.n]).max()
             )
             worst_bare["bias"] = max(
-                worst_bare["bias"], np.abs(without.bias - data.qfrc_bias[:NQ]).max()
+                worst_bare["bias"], np.abs(without.bias - data.qfrc_bias[: ARM.n]).max()
             )
     print(
         f"without the gripper's inertia: max |dM| {worst_bare['mass']:.3g} kg m^2, "
@@ -190,12 +184,12 @@ def test_pinocchio_with_the_lumped_gripper_equals_mujoco() -> None:
 
 
 def test_lumped_inertia_is_zero_without_tool_bodies() -> None:
-    model = mujoco.MjModel.from_xml_path(str(IIWA14_XML))
+    model = mujoco.MjModel.from_xml_path(str(IIWA14.mjcf))
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     assert tool_inertia(model, data, IIWA14.mount_body).mass == 0.0
-    zero = RobotModel(tool_inertia=pin.Inertia.Zero()).state(HOME, np.zeros(NQ))
-    plain = RobotModel().state(HOME, np.zeros(NQ))
+    zero = RobotModel(tool_inertia=pin.Inertia.Zero()).state(ARM.home, np.zeros(ARM.n))
+    plain = RobotModel().state(ARM.home, np.zeros(ARM.n))
     assert np.array_equal(zero.mass, plain.mass) and np.array_equal(zero.bias, plain.bias)
 
 
@@ -203,7 +197,7 @@ def gripper_holding_a_peg() -> tuple[mujoco.MjModel, mujoco.MjData, MountedTool,
     """The gripper alone, its base fixed in the world pointing down (as above a hole), with the
     scene's physics options (those of iiwa14.xml, the arm removed) and a free peg between its
     open fingers, the pads' centre `GRASP_BELOW_TOP` below the peg's top."""
-    spec = mujoco.MjSpec.from_file(str(IIWA14_XML))
+    spec = mujoco.MjSpec.from_file(str(IIWA14.mjcf))
     spec.delete(spec.body("base"))  # the arm and its actuators: keeps the test about the fingers
     mount = spec.worldbody.add_body()
     mount.name = "mount"

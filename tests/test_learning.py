@@ -294,7 +294,10 @@ def _synthetic(task_file: str, n: int, success: bool):  # type: ignore[no-untype
     from skilang.runtime.scene import build_scene
 
     scene = build_scene(compiled.task, world)
-    recorder = TraceRecorder(mujoco.MjData(scene.model), n, scene.free_bodies, scene.robot_geoms)
+    assert scene.robot is not None
+    recorder = TraceRecorder(
+        mujoco.MjData(scene.model), n, scene.free_bodies, scene.robot_geoms, scene.robot.arm.n
+    )
     result = EpisodeResult(
         success=success,
         status="success" if success else "timeout",

@@ -528,7 +528,7 @@ def test_the_robot_s_fixed_volumes_lie_inside_its_geometry_in_every_configuratio
         data = mujoco.MjData(model)
         rng = np.random.default_rng(1)
         for trial in range(5):
-            data.qpos[: robot.joints] = rng.uniform(-2, 2, robot.joints) if trial else 0.0
+            data.qpos[: robot.arm.n] = rng.uniform(-2, 2, robot.arm.n) if trial else 0.0
             mujoco.mj_forward(model, data)
             for v in volumes:
                 g = model.geom(f"{v.part}_col")

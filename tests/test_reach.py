@@ -221,7 +221,6 @@ def test_reach_is_fast_and_gives_one_answer_per_target() -> None:
 def test_the_iiwa_chain_is_its_mjcf_and_its_controller_s() -> None:
     from skilang.runtime import plugins
     from skilang.runtime.control.controller import ControllerConfig
-    from skilang.runtime.robot import HOME
 
     assert set(ROBOT_REACH_PLUGINS.names()) <= set(ROBOT_PLUGINS.names())
     chain = ROBOT_REACH_PLUGINS.load("iiwa14")
@@ -230,16 +229,17 @@ def test_the_iiwa_chain_is_its_mjcf_and_its_controller_s() -> None:
     model = mujoco.MjModel.from_xml_path(str(robot.mjcf))
     data = mujoco.MjData(model)
     flange = model.site(robot.flange_site).id
-    assert len(chain.joints) == robot.joints
+    arm = robot.arm
+    assert len(chain.joints) == arm.n
     for i, j in enumerate(chain.joints):
         assert model.joint(i).name == j.name
         assert (j.lower, j.upper) == pytest.approx(tuple(model.jnt_range[i]), abs=1e-12)
     assert chain.margin == ControllerConfig().position_margin
-    assert chain.seeds[0] == pytest.approx(tuple(HOME))
+    assert chain.seeds[0] == pytest.approx(tuple(arm.home))
     rng = np.random.default_rng(7)
     for _ in range(20):
-        q = rng.uniform(-2.5, 2.5, robot.joints)
-        data.qpos[: robot.joints] = q
+        q = rng.uniform(-2.5, 2.5, arm.n)
+        data.qpos[: arm.n] = q
         mujoco.mj_kinematics(model, data)
         p, r = chain.tool_pose(q, 0.07)
         frame = data.site_xmat[flange].reshape(3, 3)

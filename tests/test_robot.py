@@ -12,17 +12,12 @@ import pytest
 from skilang.compiler import compile_file
 from skilang.runtime.episode import controller_model
 from skilang.runtime.mujoco_state import MujocoStateReader
-from skilang.runtime.robot import (
-    HOME,
-    IIWA14_XML,
-    NQ,
-    POSITION_LIMITS,
-    TORQUE_LIMITS,
-    VELOCITY_LIMITS,
-    RobotModel,
-)
+from skilang.runtime.robot import IIWA14, RobotModel
 from skilang.runtime.scene import build_scene
 from skilang.runtime.world import sample_world
+
+#: the iiwa 14's arm as its model file describes it
+ARM = IIWA14.arm
 
 ROOT = Path(__file__).resolve().parent.parent
 TOL = 1e-8
@@ -30,27 +25,30 @@ TOL = 1e-8
 
 def random_states(rng: np.random.Generator, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
     return [
-        (rng.uniform(-0.95, 0.95, NQ) * POSITION_LIMITS, rng.uniform(-1, 1, NQ) * VELOCITY_LIMITS)
+        (
+            rng.uniform(-0.95, 0.95, ARM.n) * ARM.position_upper,
+            rng.uniform(-1, 1, ARM.n) * ARM.velocity_limits,
+        )
         for _ in range(n)
     ]
 
 
 def test_mjcf_carries_the_iiwa_limits() -> None:
-    model = mujoco.MjModel.from_xml_path(str(IIWA14_XML))
-    assert model.nu == NQ and model.nq == NQ
-    assert model.jnt_range[:, 1] == pytest.approx(POSITION_LIMITS)
-    assert model.actuator_ctrlrange[:, 1] == pytest.approx(TORQUE_LIMITS)
-    assert all(model.actuator_gainprm[i, 0] == 1.0 for i in range(NQ))  # torque motors
+    model = mujoco.MjModel.from_xml_path(str(IIWA14.mjcf))
+    assert model.nu == ARM.n and model.nq == ARM.n
+    assert model.jnt_range[:, 1] == pytest.approx(ARM.position_upper)
+    assert model.actuator_ctrlrange[:, 1] == pytest.approx(ARM.torque_limits)
+    assert all(model.actuator_gainprm[i, 0] == 1.0 for i in range(ARM.n))  # torque motors
 
 
 def test_pinocchio_dynamics_equal_mujoco() -> None:
     """M, the flange Jacobian and the bias forces agree to 1e-8 on 200 random states."""
-    model = mujoco.MjModel.from_xml_path(str(IIWA14_XML))
+    model = mujoco.MjModel.from_xml_path(str(IIWA14.mjcf))
     data = mujoco.MjData(model)
     robot = RobotModel()
     site = model.site("flange").id
-    full = np.zeros((NQ, NQ))
-    jacp, jacr = np.zeros((3, NQ)), np.zeros((3, NQ))
+    full = np.zeros((ARM.n, ARM.n))
+    jacp, jacr = np.zeros((3, ARM.n)), np.zeros((3, ARM.n))
     for q, dq in random_states(np.random.default_rng(0), 200):
         data.qpos[:], data.qvel[:] = q, dq
         mujoco.mj_forward(model, data)
@@ -75,22 +73,22 @@ def test_state_read_from_mujoco_equals_pinocchio(task: str) -> None:
     world = sample_world(compiled.task, 0, 0)
     scene = build_scene(compiled.task, world)
     model, data = scene.model, scene.data
-    reader = MujocoStateReader(model, data, scene.tool_site, jacobian_derivative=True)
+    reader = MujocoStateReader(model, data, scene.tool_site, ARM.n, jacobian_derivative=True)
     mujoco.mj_forward(model, data)
     robot = controller_model(scene)
     assert scene.tool_offset > 0.0
     for q, dq in random_states(np.random.default_rng(1), 50):
-        data.qpos[:NQ], data.qvel[:NQ] = q, dq
-        data.qvel[NQ:] = 0.0  # the fingers and the objects at rest
+        data.qpos[: ARM.n], data.qvel[: ARM.n] = q, dq
+        data.qvel[ARM.n :] = 0.0  # the fingers and the objects at rest
         mujoco.mj_step1(model, data)
         got, want = reader.read(), robot.state(q, dq)
         for name in ("q", "dq", "position", "rotation", "jac", "mass", "bias", "djac_dq"):
             assert np.abs(getattr(got, name) - getattr(want, name)).max() <= TOL, name
     if scene.gripper is not None:  # leaving the gripper out of pinocchio's model is wrong
-        bare = RobotModel(tool_offset=scene.tool_offset).state(HOME, np.zeros(NQ))
-        data.qpos[:NQ], data.qvel[:] = HOME, 0.0
+        bare = RobotModel(tool_offset=scene.tool_offset).state(ARM.home, np.zeros(ARM.n))
+        data.qpos[: ARM.n], data.qvel[:] = ARM.home, 0.0
         mujoco.mj_step1(model, data)
         assert np.abs(reader.read().bias - bare.bias).max() > 1.0  # Nm of gravity
-    data.qpos[:NQ] = HOME
+    data.qpos[: ARM.n] = ARM.home
     mujoco.mj_forward(model, data)
-    assert reader.read().position == pytest.approx(robot.state(HOME, np.zeros(NQ)).position)
+    assert reader.read().position == pytest.approx(robot.state(ARM.home, np.zeros(ARM.n)).position)

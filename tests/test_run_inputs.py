@@ -473,7 +473,7 @@ def test_the_runtime_s_tools_and_robots_are_exactly_the_entry_points() -> None:
         model = mujoco.MjModel.from_xml_path(str(description.mjcf))
         assert model.body(description.mount_body).id > 0
         assert model.site(description.flange_site).id >= 0
-        assert int(np.sum(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)) >= description.joints
+        assert int(np.sum(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)) >= description.arm.n
 
 
 def test_an_unknown_tool_or_robot_is_a_world_error_naming_the_installed_ones() -> None:

@@ -12,8 +12,11 @@ from helpers import SEARCH, skilang
 from skilang.compiler import CompileResult, compile_file
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import run_episode
-from skilang.runtime.robot import POSITION_LIMITS, TORQUE_LIMITS, VELOCITY_LIMITS
+from skilang.runtime.robot import IIWA14
 from skilang.runtime.world import sample_world
+
+#: the iiwa 14's arm as its model file describes it
+ARM = IIWA14.arm
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.slow
@@ -34,7 +37,7 @@ def test_spiral_search_inserts_the_peg(peg: CompileResult) -> None:
     tr = result.trace
     # the approach ended above the box, then the peg went into the hole
     assert tr.tool[:, 2].min() < 0.30 - 0.02
-    assert np.all(np.abs(tr.tau) <= TORQUE_LIMITS + 1e-9)
+    assert np.all(np.abs(tr.tau) <= ARM.torque_limits + 1e-9)
 
 
 def test_without_search_the_peg_rests_on_the_box(peg: CompileResult) -> None:
@@ -90,9 +93,9 @@ def test_joint_limits_hold_during_an_episode(peg: CompileResult) -> None:
     world = sample_world(peg.task, 3, 0, "unknown")
     result = run_episode(peg.task, peg.tree, world, make_controller, SEARCH, 6.0)
     tr = result.trace
-    assert np.all(np.abs(tr.tau) <= TORQUE_LIMITS + 1e-9)
-    assert np.all(np.abs(tr.q) <= POSITION_LIMITS)
-    assert np.all(np.abs(tr.dq) <= VELOCITY_LIMITS)
+    assert np.all(np.abs(tr.tau) <= ARM.torque_limits + 1e-9)
+    assert np.all(np.abs(tr.q) <= ARM.position_upper)
+    assert np.all(np.abs(tr.dq) <= ARM.velocity_limits)
     assert result.status in ("success", "timeout")
 
 

@@ -7,7 +7,10 @@
   inertia that keeps the wrist quiet at a 2 ms control period) and a viscous damping of
   0.1 Nm s/rad. Actuators are motors with the iiwa's torque limits, so the controller commands
   joint torques directly. The same file is loaded by pinocchio (pin.buildModelFromMJCF): keep it
-  free of <include>.
+  free of <include>. MJCF has no element for a joint's velocity limit or a robot's home
+  posture: the <custom> numerics `velocity_limits` (rad/s, the arm's joints in order) and `home`
+  (rad) hold them, and skilang.runtime.robot reads them with the rest of the arm's description
+  (REFERENCE section 3: 85, 85, 100, 75, 130, 135, 135 deg/s).
 
   Frames: the base frame is the world frame at the robot's mounting point, z up. The tool
   flange site `flange` is 45 mm along link7's z axis; tools hang below it along +z of the
@@ -73,6 +76,11 @@
       </body>
     </body>
   </worldbody>
+
+  <custom>
+    <numeric name="velocity_limits" data="1.4835298641951802 1.4835298641951802 1.7453292519943295 1.3089969389957472 2.2689280275926285 2.356194490192345 2.356194490192345"/>
+    <numeric name="home" data="0 0.785398 0 -1.5708 0 0.785398 0"/>
+  </custom>
 
   <actuator>
     <motor class="iiwa" name="joint1" joint="joint1" ctrlrange="-320 320"/>

@@ -1,8 +1,9 @@
 """Per-step cost of `CartesianImpedanceController.compute` in a MuJoCo closed loop.
 
-Run: `.venv/bin/python -m skilang.runtime.control.bench [--scale F]` (one core; numbers are
-medians over the control steps of each scenario, in microseconds; `compute` excludes
-`RobotModel.state` and `mj_step`, which are reported separately).
+Run: `.venv/bin/python -m skilang.runtime.control.bench [--scale F] [--robot NAME]` (one
+core; numbers are medians over the control steps of each scenario, in microseconds; `compute`
+excludes `RobotModel.state` and `mj_step`, which are reported separately). The robot (the
+robots family's default unless named) stands alone, from its home posture.
 
 Scenarios: a 0.3 m linear move at 0.1 m/s (free motion: the fast path every step), the same
 move with the fast path disabled (OSQP every step, no row active), a 0.45 m target jump at
@@ -22,9 +23,10 @@ from collections.abc import Callable, Iterator
 import mujoco
 import numpy as np
 
+from skilang.runtime import plugins
 from skilang.runtime.control.controller import CartesianImpedanceController, ControllerConfig
 from skilang.runtime.control.impedance import ImpedanceTarget
-from skilang.runtime.robot import HOME, IIWA14_XML, TORQUE_LIMITS, RobotModel
+from skilang.runtime.robot import RobotModel, RobotState
 
 DT = 0.002
 Update = Callable[[ImpedanceTarget, float], None]
@@ -44,18 +46,19 @@ def _quiet_stdout() -> Iterator[None]:
 
 
 def run(
+    robot: RobotModel,
     ctrl: CartesianImpedanceController,
     target: ImpedanceTarget,
     seconds: float,
     update: Update | None = None,
 ) -> dict[str, list[float]]:
-    """Closed loop (physics 1 ms, control 2 ms); per-path lists of compute() times (us), plus
-    "state" and "mj_step" times."""
-    model = mujoco.MjModel.from_xml_path(str(IIWA14_XML))
+    """Closed loop (physics 1 ms, control 2 ms) of the robot alone from its home; per-path
+    lists of compute() times (us), plus "state" and "mj_step" times."""
+    model = mujoco.MjModel.from_xml_path(str(robot.description.mjcf))
     data = mujoco.MjData(model)
-    data.qpos[:] = HOME
+    n, limits = robot.arm.n, robot.arm.torque_limits
+    data.qpos[:n] = robot.arm.home
     mujoco.mj_forward(model, data)
-    robot = RobotModel()
     ctrl.reset()
     times: dict[str, list[float]] = {"state": [], "mj_step": []}
     for k in range(round(seconds / DT)):
@@ -66,7 +69,7 @@ def run(
         t1 = time.perf_counter()
         tau = ctrl.compute(state, target, DT)
         times.setdefault(ctrl.diagnostics.path, []).append(ctrl.diagnostics.compute_time_us)
-        data.ctrl[:] = np.clip(tau, -TORQUE_LIMITS, TORQUE_LIMITS)
+        data.ctrl[:n] = np.clip(tau, -limits, limits)
         t2 = time.perf_counter()
         mujoco.mj_step(model, data)
         mujoco.mj_step(model, data)
@@ -76,9 +79,12 @@ def run(
     return times
 
 
-def _move(stiffness: float = 500.0) -> tuple[ImpedanceTarget, Update]:
-    robot = RobotModel()
-    start = robot.state(HOME, np.zeros(7))
+def _home(robot: RobotModel) -> RobotState:
+    return robot.state(robot.arm.home, np.zeros(robot.arm.n))
+
+
+def _move(robot: RobotModel, stiffness: float = 500.0) -> tuple[ImpedanceTarget, Update]:
+    start = _home(robot)
     target = ImpedanceTarget.hold(start, translational_stiffness=stiffness)
     p0 = start.position.copy()
     goal = p0 + np.array([0.0, 0.3, 0.0])
@@ -92,29 +98,36 @@ def _move(stiffness: float = 500.0) -> tuple[ImpedanceTarget, Update]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scale", type=float, default=1.0, help="scenario lengths x this (> 0)")
-    scale = ap.parse_args().scale
+    ap.add_argument("--robot", default=plugins.DEFAULT_ROBOT, help="a robot model's name")
+    args = ap.parse_args()
+    scale = args.scale
     if not 0 < scale <= 100:
         ap.error("--scale: must be in (0, 100]")
+    try:
+        robot = RobotModel(plugins.robot(args.robot))
+    except ValueError as exc:  # WorldError, RobotModelError
+        ap.error(f"--robot: {exc}")
+    arm = robot.arm
     rows: list[tuple[str, str, list[float]]] = []
-    target, update = _move()
-    t = run(CartesianImpedanceController(), target, 4.5 * scale, update)
+    target, update = _move(robot)
+    t = run(robot, CartesianImpedanceController(arm), target, 4.5 * scale, update)
     rows += [("move", k, v) for k, v in t.items()]
-    target, update = _move()
+    target, update = _move(robot)
     with _quiet_stdout():
-        ctrl = CartesianImpedanceController(ControllerConfig(fast_path=False))
-        t = run(ctrl, target, 4.5 * scale, update)
+        ctrl = CartesianImpedanceController(arm, ControllerConfig(fast_path=False))
+        t = run(robot, ctrl, target, 4.5 * scale, update)
     rows += [("move, fast path off", k, v) for k, v in t.items() if k not in ("state", "mj_step")]
-    robot = RobotModel()
-    start = robot.state(HOME, np.zeros(7))
+    start = _home(robot)
     jump = ImpedanceTarget.hold(start, translational_stiffness=2000.0, rotational_stiffness=150.0)
     jump.position[:] = start.position + np.array([-0.1, 0.35, 0.25])
     with _quiet_stdout():
-        t = run(CartesianImpedanceController(), jump, 2.0 * scale)
+        t = run(robot, CartesianImpedanceController(arm), jump, 2.0 * scale)
     rows += [("jump", k, v) for k, v in t.items() if k not in ("state", "mj_step")]
-    target, update = _move()
+    target, update = _move(robot)
     with _quiet_stdout():
         t = run(
-            CartesianImpedanceController(ControllerConfig(fast_path=False, backend="cvxpy")),
+            robot,
+            CartesianImpedanceController(arm, ControllerConfig(fast_path=False, backend="cvxpy")),
             target,
             0.6 * scale,
             update,

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from skilang.runtime.control import kernels
-from skilang.runtime.robot import NQ, RobotState
+from skilang.runtime.robot import RobotState
 
 
 class ControlContext:
@@ -34,18 +34,20 @@ class ControlContext:
     """
 
     def __init__(self, joint_damping: np.ndarray) -> None:
-        self.joint_damping = np.asarray(joint_damping, dtype=float).copy()
+        """`joint_damping` (Nm s/rad): one per joint of the arm, which sets the sizes."""
+        self.joint_damping = np.array(joint_damping, dtype=float).reshape(-1)
+        n = len(self.joint_damping)
         self.state: RobotState | None = None
         self.dt = 0.0
         self.tau_prev: np.ndarray | None = None
-        self.h = np.zeros(NQ)
-        self.chol = np.zeros((NQ, NQ))
-        self.chol_inv = np.zeros((NQ, NQ))
-        self.b_mat = np.zeros((NQ, 6))
-        self.q_mat = np.zeros((NQ, 6))
-        self.g_mat = np.zeros((NQ, 6))
-        self.task_inertia = np.zeros((NQ, NQ))
-        self.work = np.zeros((NQ, 6))
+        self.h = np.zeros(n)
+        self.chol = np.zeros((n, n))
+        self.chol_inv = np.zeros((n, n))
+        self.b_mat = np.zeros((n, 6))
+        self.q_mat = np.zeros((n, 6))
+        self.g_mat = np.zeros((n, 6))
+        self.task_inertia = np.zeros((n, n))
+        self.work = np.zeros((n, 6))
 
     def update(self, state: RobotState, dt: float, tau_prev: np.ndarray | None) -> None:
         """Factorise M and the task inertia for `state`; `dt` in s, `tau_prev` in Nm."""

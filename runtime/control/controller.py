@@ -34,19 +34,19 @@ from skilang.runtime.control.tasks import (
     RegularizationTask,
     Task,
 )
-from skilang.runtime.robot import NQ, POSITION_LIMITS, TORQUE_LIMITS, VELOCITY_LIMITS, RobotState
+from skilang.runtime.robot import Arm, RobotState
 
 
-def _arr(value: npt.ArrayLike) -> np.ndarray:
-    return np.broadcast_to(np.asarray(value, dtype=float), (NQ,)).copy()
+def _arr(value: npt.ArrayLike, n: int) -> np.ndarray:
+    return np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
 
 
 @dataclass(frozen=True)
 class ControllerConfig:
     """Controller parameters (SI units; per-joint values may be scalars).
 
-    - `torque_limits` (Nm), `velocity_limits` (rad/s), `position_lower/upper` (rad): the iiwa 14
-      limits from skilang.runtime.robot (REFERENCE section 3).
+    - `torque_limits` (Nm), `velocity_limits` (rad/s), `position_lower/upper` (rad): None for
+      the robot's own (its `Arm`, read from its model file); tighter ones may be given.
     - `torque_rate` (Nm/s): |tau_k - tau_{k-1}| <= torque_rate * dt.
     - `joint_damping` (Nm s/rad): viscous joint damping the controller compensates (MuJoCo's
       qfrc_passive = -0.1 dq for iiwa14.xml); 0 to leave it uncompensated.
@@ -62,10 +62,10 @@ class ControllerConfig:
     - `osqp_settings`: overrides of `qp.DEFAULT_OSQP_SETTINGS`.
     """
 
-    torque_limits: npt.ArrayLike = field(default_factory=lambda: TORQUE_LIMITS.copy())
-    velocity_limits: npt.ArrayLike = field(default_factory=lambda: VELOCITY_LIMITS.copy())
-    position_lower: npt.ArrayLike = field(default_factory=lambda: -POSITION_LIMITS)
-    position_upper: npt.ArrayLike = field(default_factory=lambda: POSITION_LIMITS.copy())
+    torque_limits: npt.ArrayLike | None = None
+    velocity_limits: npt.ArrayLike | None = None
+    position_lower: npt.ArrayLike | None = None
+    position_upper: npt.ArrayLike | None = None
     torque_rate: npt.ArrayLike = DEFAULT_TORQUE_RATE
     joint_damping: npt.ArrayLike = 0.1
     posture_weight: float = 1e-2
@@ -90,8 +90,8 @@ class ControllerDiagnostics:
     - `pose_error` (6,): p_ref - p (m) and the axis-angle error (rad), world frame.
       Both are the Cartesian task's own arrays, overwritten every step: copy what you keep.
     - `limit_active`: some row at its bound (or a limit dropped); `active_limits`, `dropped`:
-      limit names. `ddq` (7,) rad/s^2 and `tau` (7,) Nm: the solution and the command;
-      `unconstrained` (7,) rad/s^2: the QP's unconstrained optimum x* = -P^-1 q (after a
+      limit names. `ddq` (n,) rad/s^2 and `tau` (n,) Nm: the solution and the command;
+      `unconstrained` (n,) rad/s^2: the QP's unconstrained optimum x* = -P^-1 q (after a
       fused fast step, `ddq` and `unconstrained` are the controller's buffer, overwritten by
       the next step: copy what you keep);
       `tau_clip` (Nm): the largest amount by which the torque had to be clipped (0 unless the
@@ -107,9 +107,9 @@ class ControllerDiagnostics:
     limit_active: bool = False
     active_limits: tuple[str, ...] = ()
     dropped: tuple[str, ...] = ()
-    ddq: np.ndarray = field(default_factory=lambda: np.zeros(NQ))
-    unconstrained: np.ndarray = field(default_factory=lambda: np.zeros(NQ))
-    tau: np.ndarray = field(default_factory=lambda: np.zeros(NQ))
+    ddq: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    unconstrained: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    tau: np.ndarray = field(default_factory=lambda: np.zeros(0))
     tau_clip: float = 0.0
     solve_time_us: float = 0.0
     compute_time_us: float = 0.0
@@ -119,34 +119,42 @@ class ControllerDiagnostics:
 
 
 class CartesianImpedanceController:
-    """Cartesian impedance control of the iiwa 14 through a QP over ddq (rad/s^2).
+    """Cartesian impedance control of a robot's `arm` (its joints and limits: `Arm`) through a
+    QP over ddq (rad/s^2).
 
     Usage: `tau = controller.compute(model.state(q, dq), target, dt)` every control period dt
     (s); `controller.diagnostics` describes the step. `reset(tau_prev)` at the start of an
     episode (without a previous torque the first step has no torque-rate limit).
     """
 
-    def __init__(self, config: ControllerConfig | None = None) -> None:
+    def __init__(self, arm: Arm, config: ControllerConfig | None = None) -> None:
         self.config = cfg = config or ControllerConfig()
-        self.torque_limits = _arr(cfg.torque_limits)
-        self.context = ControlContext(_arr(cfg.joint_damping))
-        self.qp = QPProblem()
+        self.arm = arm
+        n = self.n = arm.n
+
+        def mine(given: npt.ArrayLike | None, own: np.ndarray) -> np.ndarray:
+            return _arr(own if given is None else given, n)
+
+        self.torque_limits = mine(cfg.torque_limits, arm.torque_limits)
+        velocity_limits = mine(cfg.velocity_limits, arm.velocity_limits)
+        self.context = ControlContext(_arr(cfg.joint_damping, n))
+        self.qp = QPProblem(n)
         self.cartesian = CartesianImpedanceTask()
-        self.posture = PostureTask(cfg.posture_weight)
+        self.posture = PostureTask(n, cfg.posture_weight)
         self._regularization = RegularizationTask(cfg.regularization)
         self.tasks: list[Task] = [self.cartesian, self.posture, self._regularization]
         self._standard_limits = (
             TorqueLimit(self.torque_limits),
-            TorqueRateLimit(cfg.torque_rate),
+            TorqueRateLimit(n, cfg.torque_rate),
             JointPositionLimit(
-                cfg.position_lower,
-                cfg.position_upper,
+                mine(cfg.position_lower, arm.position_lower),
+                mine(cfg.position_upper, arm.position_upper),
                 margin=cfg.position_margin,
                 braking_acceleration=cfg.braking_acceleration,
-                velocity_limits=cfg.velocity_limits,
+                velocity_limits=velocity_limits,
             ),
             JointVelocityLimit(
-                cfg.velocity_limits,
+                velocity_limits,
                 scale=cfg.velocity_scale,
                 torque_rate=cfg.torque_rate,
                 jerk_fraction=cfg.jerk_fraction,
@@ -159,16 +167,16 @@ class CartesianImpedanceController:
         self._standard_tasks = list(self.tasks)
         self._limit_list = list(self._standard_limits)
         self._fused = cfg.fused and cfg.fast_path
-        self._x = np.zeros(NQ)
-        self._tau = np.zeros(NQ)
-        self._zeros = np.zeros(NQ)
+        self._x = np.zeros(n)
+        self._tau = np.zeros(n)
+        self._zeros = np.zeros(n)
         self._fixed = self._fused_buffers()
         self._fused_streak = False
         self.backend: QPBackend
         if cfg.backend == "osqp":
-            self.backend = OsqpBackend(cfg.osqp_settings)
+            self.backend = OsqpBackend(n, cfg.osqp_settings)
         elif cfg.backend == "cvxpy":
-            self.backend = CvxpyBackend()
+            self.backend = CvxpyBackend(n)
         else:
             raise ValueError(f"unknown backend {cfg.backend!r}")
         self.diagnostics = ControllerDiagnostics(
@@ -182,7 +190,7 @@ class CartesianImpedanceController:
 
     def reset(self, tau_prev: npt.ArrayLike | None = None) -> None:
         """Forget the previous command (or set it, Nm) before a new episode."""
-        self._tau_prev = None if tau_prev is None else _arr(tau_prev)
+        self._tau_prev = None if tau_prev is None else _arr(tau_prev, self.n)
         self._backend_current = False
 
     @property
@@ -191,7 +199,7 @@ class CartesianImpedanceController:
         return self._tau_prev
 
     def compute(self, state: RobotState, target: ImpedanceTarget, dt: float) -> np.ndarray:
-        """Joint torques (7,) Nm for this control period of length `dt` (s)."""
+        """Joint torques (n,) Nm for this control period of length `dt` (s)."""
         t0 = time.perf_counter()
         if not dt > 0.0:
             raise ValueError("dt must be > 0")

@@ -29,7 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from skilang.runtime.control import kernels
-from skilang.runtime.robot import HOME, NQ, RobotState
+from skilang.runtime.robot import RobotState
 
 #: Default translational damping floor (N s/m): critical damping of 500 N/m on a unit mass.
 DEFAULT_TRANSLATIONAL_DAMPING_FLOOR = 2.0 * math.sqrt(500.0)
@@ -69,8 +69,9 @@ class ImpedanceTarget:
       `rotational_damping_floor` (Nm s/rad, default 0): lower bounds on D.
     - `wrench` (6,): feed-forward force (N) and moment (Nm) at the tool point, world frame
       (e.g. a skill's pressing force along -z).
-    - `rest_posture` (7,), rad: nullspace posture q_rest (default `runtime.robot.HOME`).
-    - `nullspace_stiffness` (7,), Nm/rad, and `nullspace_damping` (7,), Nm s/rad (default
+    - `rest_posture` (n,), rad: nullspace posture q_rest, one per arm joint (`hold`: the
+      state's; a robot's home is its `Arm.home`).
+    - `nullspace_stiffness` (n,), Nm/rad, and `nullspace_damping` (n,), Nm s/rad (default
       2 sqrt(K_ns)): joint torque K_ns (q_rest - q) - D_ns dq, applied only in the task's
       dynamically consistent nullspace.
     """
@@ -86,7 +87,7 @@ class ImpedanceTarget:
         translational_damping_floor: float = DEFAULT_TRANSLATIONAL_DAMPING_FLOOR,
         rotational_damping_floor: float = 0.0,
         wrench: npt.ArrayLike | None = None,
-        rest_posture: npt.ArrayLike | None = None,
+        rest_posture: npt.ArrayLike,
         nullspace_stiffness: npt.ArrayLike = DEFAULT_NULLSPACE_STIFFNESS,
         nullspace_damping: npt.ArrayLike | None = None,
     ) -> None:
@@ -113,15 +114,16 @@ class ImpedanceTarget:
         self.translational_damping_floor = float(translational_damping_floor)
         self.rotational_damping_floor = float(rotational_damping_floor)
         self.wrench = np.zeros(6) if wrench is None else _vector(wrench, 6, "wrench")
-        self.rest_posture = _vector(HOME if rest_posture is None else rest_posture, NQ, "q_rest")
+        n = np.size(rest_posture)
+        self.rest_posture = _vector(rest_posture, n, "q_rest")
         self.nullspace_stiffness = _vector(
-            nullspace_stiffness, NQ, "nullspace_stiffness", nonnegative=True
+            nullspace_stiffness, n, "nullspace_stiffness", nonnegative=True
         )
         if nullspace_damping is None:
             self.nullspace_damping = 2.0 * np.sqrt(self.nullspace_stiffness)
         else:
             self.nullspace_damping = _vector(
-                nullspace_damping, NQ, "nullspace_damping", nonnegative=True
+                nullspace_damping, n, "nullspace_damping", nonnegative=True
             )
 
     @classmethod
@@ -191,7 +193,7 @@ def nullspace_torque(
     state: RobotState, target: ImpedanceTarget, out: np.ndarray | None = None
 ) -> np.ndarray:
     """Posture torque tau_ns = K_ns (q_rest - q) - D_ns dq (Nm), before nullspace projection."""
-    out = np.empty(NQ) if out is None else out
+    out = np.empty(len(state.q)) if out is None else out
     kernels.nullspace_torque(
         state.q,
         state.dq,

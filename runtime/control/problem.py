@@ -21,7 +21,6 @@ import enum
 import numpy as np
 
 from skilang.runtime.control import kernels
-from skilang.runtime.robot import NQ
 
 
 class RowSpace(enum.Enum):
@@ -37,10 +36,9 @@ class RowSpace(enum.Enum):
 class QPProblem:
     """Preallocated QP data (see module docstring). `mass` is the current M (the torque rows)."""
 
-    n = NQ
-
-    def __init__(self) -> None:
-        n = NQ
+    def __init__(self, n: int) -> None:
+        """The QP of `n` joint accelerations."""
+        self.n = n
         self.P = np.zeros((n, n))
         self.q = np.zeros(n)
         self.mass = np.eye(n)
@@ -87,7 +85,7 @@ class QPProblem:
 
     def unconstrained_solution(self) -> np.ndarray:
         """argmin 1/2 x^T P x + q^T x = -P^-1 q (P must be positive definite)."""
-        x = np.empty(NQ)
+        x = np.empty(self.n)
         if not kernels.unconstrained_solution(self.P, self.q, x, self.work):
             raise np.linalg.LinAlgError("QP Hessian not positive definite")
         return x

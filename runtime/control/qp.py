@@ -34,7 +34,6 @@ from scipy.linalg import lapack
 
 from skilang.runtime.control.limits.limit import Limit
 from skilang.runtime.control.problem import QPProblem, RowSpace
-from skilang.runtime.robot import NQ
 
 #: OSQP settings used in the loop (polishing on: unpolished solutions were off by up to
 #: 5e-2 rad/s^2 when constraints were active, REFERENCE section 4).
@@ -88,9 +87,9 @@ class QPBackend(Protocol):
 class OsqpBackend:
     """OSQP called directly: set up once, then `update()` + warm-started `solve()` per step."""
 
-    def __init__(self, settings: dict[str, Any] | None = None) -> None:
+    def __init__(self, n: int, settings: dict[str, Any] | None = None) -> None:
+        """The QP of `n` joint accelerations; `settings` override DEFAULT_OSQP_SETTINGS."""
         self.settings = {**DEFAULT_OSQP_SETTINGS, **(settings or {})}
-        n = NQ
         # P: upper triangle, column by column (CSC), every entry stored.
         p_rows = [i for j in range(n) for i in range(j + 1)]
         p_ptr = np.cumsum([0] + [j + 1 for j in range(n)])
@@ -144,7 +143,9 @@ class CvxpyBackend:
     acceleration or torque). Default solver Clarabel (interior point), tolerances 1e-10.
     """
 
-    def __init__(self, solver: str = "CLARABEL", big: float = 1e6, **solver_opts: Any) -> None:
+    def __init__(
+        self, n: int, solver: str = "CLARABEL", big: float = 1e6, **solver_opts: Any
+    ) -> None:
         import cvxpy as cp
 
         self._cp = cp
@@ -155,7 +156,6 @@ class CvxpyBackend:
             if solver == "CLARABEL"
             else {}
         )
-        n = NQ
         self.x = cp.Variable(n)
         self.factor = cp.Parameter((n, n))
         self.lin = cp.Parameter(n)
@@ -218,7 +218,7 @@ class QPResult:
     polished: int = 0
     solve_time_s: float = 0.0
     backend_calls: int = 0
-    unconstrained: np.ndarray = field(default_factory=lambda: np.zeros(NQ))
+    unconstrained: np.ndarray = field(default_factory=lambda: np.zeros(0))
     attempts: tuple[str, ...] = ()
 
 
@@ -230,7 +230,7 @@ def active_limits(
     A row is active when it lies within rtol (1 + |bound|) of its bound; the limit owning it is
     the one whose own bound equals the QP's (intersected) bound on that row.
     """
-    n = NQ
+    n = len(x)
     rows = np.empty(2 * n)
     np.matmul(qp.mass, x, out=rows[:n])
     rows[n:] = x
@@ -311,7 +311,7 @@ def solve_qp(
             )
     # Every backend call failed (e.g. max_iter on the torque-only QP): keep the safety rows in
     # acceleration space at least, by clipping x* into their intersection.
-    lo, hi = np.full(NQ, -np.inf), np.full(NQ, np.inf)
+    lo, hi = np.full(len(x_star), -np.inf), np.full(len(x_star), np.inf)
     for lim in limits:
         if lim.space is RowSpace.ACCELERATION:
             np.maximum(lo, lim.lower, out=lo)

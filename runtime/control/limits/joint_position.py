@@ -36,7 +36,6 @@ from skilang.runtime.control import kernels
 from skilang.runtime.control.context import ControlContext
 from skilang.runtime.control.limits.limit import Limit
 from skilang.runtime.control.problem import RowSpace
-from skilang.runtime.robot import NQ, POSITION_LIMITS
 
 
 class JointPositionLimit(Limit):
@@ -54,20 +53,21 @@ class JointPositionLimit(Limit):
 
     def __init__(
         self,
-        lower: npt.ArrayLike = -POSITION_LIMITS,
-        upper: npt.ArrayLike = POSITION_LIMITS,
+        lower: npt.ArrayLike,
+        upper: npt.ArrayLike,
         *,
         margin: float = 0.05,
         braking_acceleration: npt.ArrayLike = 10.0,
         velocity_limits: npt.ArrayLike | None = None,
     ) -> None:
-        super().__init__()
-        lo = np.broadcast_to(np.asarray(lower, dtype=float), (NQ,)) + margin
-        hi = np.broadcast_to(np.asarray(upper, dtype=float), (NQ,)) - margin
+        lo = np.array(lower, dtype=float).reshape(-1) + margin
+        n = len(lo)
+        super().__init__(n)
+        hi = np.broadcast_to(np.asarray(upper, dtype=float), (n,)) - margin
         if np.any(lo >= hi):
             raise ValueError("position range (after margins) is empty")
         self.margin = float(margin)
-        self.braking = np.broadcast_to(np.asarray(braking_acceleration, float), (NQ,)).copy()
+        self.braking = np.broadcast_to(np.asarray(braking_acceleration, float), (n,)).copy()
         if np.any(self.braking <= 0.0):
             raise ValueError("braking_acceleration must be > 0")
         #: q bounds after the margins (rad); `skip_vmax`: the shortcut's velocity limits
@@ -77,7 +77,7 @@ class JointPositionLimit(Limit):
         if velocity_limits is None:
             self.skip_vmax = np.zeros(0)  # no shortcut
         else:
-            self.skip_vmax = np.broadcast_to(np.asarray(velocity_limits, float), (NQ,)).copy()
+            self.skip_vmax = np.broadcast_to(np.asarray(velocity_limits, float), (n,)).copy()
 
     def compute_bounds(self, ctx: ControlContext) -> None:
         if ctx.state is None:

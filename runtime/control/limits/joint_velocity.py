@@ -36,7 +36,6 @@ from skilang.runtime.control.context import ControlContext
 from skilang.runtime.control.limits.limit import Limit
 from skilang.runtime.control.limits.torque_rate import DEFAULT_TORQUE_RATE
 from skilang.runtime.control.problem import RowSpace
-from skilang.runtime.robot import NQ, VELOCITY_LIMITS
 
 
 class JointVelocityLimit(Limit):
@@ -53,21 +52,22 @@ class JointVelocityLimit(Limit):
 
     def __init__(
         self,
-        limits: npt.ArrayLike = VELOCITY_LIMITS,
+        limits: npt.ArrayLike,
         *,
         scale: float = 0.95,
         torque_rate: npt.ArrayLike = DEFAULT_TORQUE_RATE,
         jerk_fraction: float = 0.8,
         braking_acceleration: npt.ArrayLike = 10.0,
     ) -> None:
-        super().__init__()
+        limits = np.array(limits, dtype=float).reshape(-1)
+        n = len(limits)
+        super().__init__(n)
         if not 0.0 < scale <= 1.0:
             raise ValueError("scale must lie in (0, 1]")
         if jerk_fraction <= 0.0:
             raise ValueError("jerk_fraction must be > 0")
-        limits = np.broadcast_to(np.asarray(limits, dtype=float), (NQ,))
-        rate = np.broadcast_to(np.asarray(torque_rate, dtype=float), (NQ,))
-        braking = np.broadcast_to(np.asarray(braking_acceleration, dtype=float), (NQ,))
+        rate = np.broadcast_to(np.asarray(torque_rate, dtype=float), (n,))
+        braking = np.broadcast_to(np.asarray(braking_acceleration, dtype=float), (n,))
         if np.any(limits <= 0.0) or np.any(rate <= 0.0) or np.any(braking <= 0.0):
             raise ValueError("limits, torque rates and braking accelerations must be > 0")
         self.limits = limits.copy()

@@ -8,7 +8,6 @@ import numpy as np
 
 from skilang.runtime.control.context import ControlContext
 from skilang.runtime.control.problem import QPProblem, RowSpace
-from skilang.runtime.robot import NQ
 
 
 class Limit(abc.ABC):
@@ -24,9 +23,11 @@ class Limit(abc.ABC):
     space: RowSpace = RowSpace.ACCELERATION
     priority: int = 1
 
-    def __init__(self) -> None:
-        self.lower = np.full(NQ, -np.inf)
-        self.upper = np.full(NQ, np.inf)
+    def __init__(self, n: int) -> None:
+        """Rows for `n` joints (the arm's)."""
+        self.n = n
+        self.lower = np.full(n, -np.inf)
+        self.upper = np.full(n, np.inf)
 
     def add_rows(self, ctx: ControlContext, qp: QPProblem) -> None:
         """Compute this step's bounds and intersect them into the QP's rows."""

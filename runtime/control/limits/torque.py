@@ -9,7 +9,6 @@ from skilang.runtime.control import kernels
 from skilang.runtime.control.context import ControlContext
 from skilang.runtime.control.limits.limit import Limit
 from skilang.runtime.control.problem import RowSpace
-from skilang.runtime.robot import NQ, TORQUE_LIMITS
 
 
 class TorqueLimit(Limit):
@@ -22,9 +21,10 @@ class TorqueLimit(Limit):
     space = RowSpace.TORQUE
     priority = 0
 
-    def __init__(self, limits: npt.ArrayLike = TORQUE_LIMITS) -> None:
-        super().__init__()
-        self.limits = np.broadcast_to(np.asarray(limits, dtype=float), (NQ,)).copy()
+    def __init__(self, limits: npt.ArrayLike) -> None:
+        """`limits` (Nm): one per joint (the robot's: `Arm.torque_limits`)."""
+        self.limits = np.array(limits, dtype=float).reshape(-1)
+        super().__init__(len(self.limits))
         if np.any(self.limits <= 0.0):
             raise ValueError("torque limits must be > 0")
 

@@ -9,7 +9,6 @@ from skilang.runtime.control import kernels
 from skilang.runtime.control.context import ControlContext
 from skilang.runtime.control.limits.limit import Limit
 from skilang.runtime.control.problem import RowSpace
-from skilang.runtime.robot import NQ
 
 #: REFERENCE section 2: the paper's controller limited the torque rate to 1000 Nm/s.
 DEFAULT_TORQUE_RATE = 1000.0
@@ -27,9 +26,10 @@ class TorqueRateLimit(Limit):
     space = RowSpace.TORQUE
     priority = 2
 
-    def __init__(self, rate: npt.ArrayLike = DEFAULT_TORQUE_RATE) -> None:
-        super().__init__()
-        self.rate = np.broadcast_to(np.asarray(rate, dtype=float), (NQ,)).copy()
+    def __init__(self, n: int, rate: npt.ArrayLike = DEFAULT_TORQUE_RATE) -> None:
+        """Rows for `n` joints; `rate` (Nm/s) a scalar or one per joint."""
+        super().__init__(n)
+        self.rate = np.broadcast_to(np.asarray(rate, dtype=float), (n,)).copy()
         if np.any(self.rate <= 0.0):
             raise ValueError("torque rate must be > 0")
 

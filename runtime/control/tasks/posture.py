@@ -26,17 +26,17 @@ from skilang.runtime.control.tasks.task import Task
 class PostureTask(Task):
     """Nullspace posture cost with weight `weight` (dimensionless, > 0) relative to the task.
 
-    After `add_cost`, `torque` (7,) holds tau_ns (Nm, before projection).
+    After `add_cost`, `torque` (n,) holds tau_ns (Nm, before projection), n the arm's joints.
     """
 
     name = "posture"
 
-    def __init__(self, weight: float = 1e-2) -> None:
+    def __init__(self, n: int, weight: float = 1e-2) -> None:
         if weight <= 0.0:
             raise ValueError("weight must be > 0")
         self.weight = float(weight)
         self.target: ImpedanceTarget | None = None
-        self.torque = np.zeros(7)
+        self.torque = np.zeros(n)
 
     def add_cost(self, ctx: ControlContext, qp: QPProblem) -> None:
         if self.target is None or ctx.state is None:
