@@ -30,7 +30,7 @@ from skilang.runtime.objects.base import (
     task_object,
 )
 from skilang.runtime.robot import RobotDescription
-from skilang.runtime.tools import DEFAULT_TOOL, FLANGE_Z, GripperDrive, MountedTool
+from skilang.runtime.tools import DEFAULT_TOOL, GripperDrive, MountedTool
 from skilang.runtime.world import WorldError, WorldInstance, task_arm
 
 __all__ = ["OBJECT_PREFIX", "Scene", "SceneObject", "build_scene", "object_name", "task_object"]
@@ -93,14 +93,35 @@ def _mount_tool(
     and the `tool_tip` site; returns the tool's name (the task's) and what the builder
     mounted."""
     kind = str(world.obj(arm).props.get("tool", "")) or DEFAULT_TOOL
-    mounted = plugins.tool(kind)(spec.body(robot.mount_body), task, world, arm)
+    flange = flange_frame(spec, robot)
+    mounted = plugins.tool(kind)(flange, task, world, arm)
     if not isinstance(mounted, MountedTool):
         raise WorldError(f"the tool builder '{kind}' did not return a MountedTool")
-    tip = spec.body(robot.mount_body).add_site()
+    tip = flange.add_site()
     tip.name = "tool_tip"
-    tip.pos = [0, 0, FLANGE_Z + mounted.length]
+    tip.pos = [0, 0, mounted.length]
     tip.size = [0.004, 0, 0]
     return kind, mounted
+
+
+def flange_frame(spec: mujoco.MjSpec, robot: RobotDescription) -> mujoco.MjsFrame:
+    """A frame at the robot's flange site on its mount body (from its model: `Arm`), where
+    tools are built."""
+    arm = robot.arm
+    frame = spec.body(robot.mount_body).add_frame()
+    frame.pos, frame.quat = arm.flange_pos, arm.flange_quat
+    return frame
+
+
+def in_mount_body(
+    robot: RobotDescription, pos: np.ndarray, rot: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """A pose (m, rotation matrix) in the flange frame, in the mount body's frame."""
+    arm = robot.arm
+    flange = np.zeros(9)
+    mujoco.mju_quat2Mat(flange, arm.flange_quat)
+    r = flange.reshape(3, 3)
+    return arm.flange_pos + r @ pos, r @ rot
 
 
 def arm_robot(world: WorldInstance, arm: str) -> RobotDescription:
@@ -209,8 +230,9 @@ def build_scene(task: TaskModel, world: WorldInstance, arm: str | None = None) -
         carried = objects.geometry(task, world, mounted.carries)
         if carried is not None:
             geoms = np.array([model.geom(g).id for g in mounted.geoms], dtype=np.int64)
+            pos, rot = in_mount_body(robot, mounted.carry_pos, mounted.carry_rot)
             scene_objects[mounted.carries] = SceneObject(
-                mounted.carries, carried, mount, mounted.carry_pos, mounted.carry_rot, geoms, False
+                mounted.carries, carried, mount, pos, rot, geoms, False
             )
     root = model.body_rootid[mount]
     robot_geoms = (model.body_rootid[model.geom_bodyid] == root).astype(np.uint8)

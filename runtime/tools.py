@@ -29,8 +29,6 @@ from skilang.runtime import contact
 from skilang.runtime.world import WorldInstance
 from skilang.shapes import PEG
 
-#: Where the flange sits on the mount body: 45 mm along link 7's z axis (m).
-FLANGE_Z = 0.045
 PUSHER_SIZE = (0.040, 0.010, 0.040)  # half sizes (m), flange frame: 80 x 20 x 80 mm
 assert TOOL_PLUGINS.default is not None
 #: The tool of an arm that names none (declared with its family, skilang/plugins.py).
@@ -57,8 +55,8 @@ class GripperDrive:
 class MountedTool:
     """What a tool builder mounted. `length` (m): flange to tool point along the flange z
     axis. `geoms`: the colliding geoms it added (names). `carries`: a task object mounted
-    rigidly as the tool (its frame at `carry_pos`/`carry_rot` in the mount body, m), else None.
-    `gripper`: how to drive its fingers, None for a rigid tool."""
+    rigidly as the tool (its frame at `carry_pos`/`carry_rot` in the flange frame, m), else
+    None. `gripper`: how to drive its fingers, None for a rigid tool."""
 
     length: float
     geoms: tuple[str, ...] = ()
@@ -69,8 +67,12 @@ class MountedTool:
 
 
 class ToolBuilder(Protocol):
+    """Builds a tool in `flange`, a frame at the robot's flange on the body it is mounted on
+    (z along the flange's axis, away from the wrist; m): whatever the robot, a tool's geometry
+    is the same numbers in it."""
+
     def __call__(
-        self, mount: mujoco.MjsBody, task: TaskModel, world: WorldInstance, arm: str
+        self, flange: mujoco.MjsFrame, task: TaskModel, world: WorldInstance, arm: str
     ) -> MountedTool: ...
 
 
@@ -78,7 +80,7 @@ class ToolBuilder(Protocol):
 _FLIPPED = np.diag([1.0, -1.0, -1.0])
 
 
-def peg(mount: mujoco.MjsBody, task: TaskModel, world: WorldInstance, arm: str) -> MountedTool:
+def peg(flange: mujoco.MjsFrame, task: TaskModel, world: WorldInstance, arm: str) -> MountedTool:
     """The peg the arm holds in the world facts (`holding(arm, peg)`): a cylinder of the peg's
     `radius` and `length`, rigidly on the flange. Without a held peg the flange is bare."""
     held = [f.args[1] for f in task.facts if f.predicate == "holding" and f.args[0] == arm]
@@ -87,11 +89,11 @@ def peg(mount: mujoco.MjsBody, task: TaskModel, world: WorldInstance, arm: str) 
         return MountedTool(0.0)
     radius = world.scalar(pegs[0], PEG.radius, PEG.radius_default)
     length = world.scalar(pegs[0], PEG.length, PEG.length_default)
-    g = mount.add_geom()
+    g = flange.add_geom()
     g.name = TOOL_GEOM
     g.type = mujoco.mjtGeom.mjGEOM_CYLINDER
     g.size = [radius, length / 2, 0]
-    g.pos = [0, 0, FLANGE_Z + length / 2]
+    g.pos = [0, 0, length / 2]
     g.rgba = [0.8, 0.2, 0.2, 1]
     contact.apply(g, contact.ROBOT)
     # the peg's frame: origin at its tip (the bottom-face centre), z along its axis upwards
@@ -99,25 +101,25 @@ def peg(mount: mujoco.MjsBody, task: TaskModel, world: WorldInstance, arm: str) 
         length,
         (TOOL_GEOM,),
         carries=pegs[0],
-        carry_pos=np.array([0.0, 0.0, FLANGE_Z + length]),
+        carry_pos=np.array([0.0, 0.0, length]),
         carry_rot=_FLIPPED.copy(),
     )
 
 
-def pusher(mount: mujoco.MjsBody, task: TaskModel, world: WorldInstance, arm: str) -> MountedTool:
+def pusher(flange: mujoco.MjsFrame, task: TaskModel, world: WorldInstance, arm: str) -> MountedTool:
     """A flat plate 80 x 20 x 80 mm (tall enough that the wrist clears a 50 mm object)."""
     hx, hy, hz = PUSHER_SIZE
-    g = mount.add_geom()
+    g = flange.add_geom()
     g.name = TOOL_GEOM
     g.type = mujoco.mjtGeom.mjGEOM_BOX
     g.size = [hx, hy, hz]
-    g.pos = [0, 0, FLANGE_Z + hz]
+    g.pos = [0, 0, hz]
     g.rgba = [0.3, 0.3, 0.3, 1]
     contact.apply(g, contact.ROBOT)
     return MountedTool(2 * hz, (TOOL_GEOM,))
 
 
-def none(mount: mujoco.MjsBody, task: TaskModel, world: WorldInstance, arm: str) -> MountedTool:
+def none(flange: mujoco.MjsFrame, task: TaskModel, world: WorldInstance, arm: str) -> MountedTool:
     """The bare flange: the tool point is the flange itself."""
     return MountedTool(0.0)
 
@@ -130,7 +132,9 @@ GRIPPER_MAX_FORCE = 70.0
 _FINGERS = ("left", "right")  # joint = actuator name, per finger, in gripper.xml
 
 
-def gripper(mount: mujoco.MjsBody, task: TaskModel, world: WorldInstance, arm: str) -> MountedTool:
+def gripper(
+    flange: mujoco.MjsFrame, task: TaskModel, world: WorldInstance, arm: str
+) -> MountedTool:
     """The parallel two-finger gripper of runtime/assets/gripper.xml, its base on the flange
     (fingers closing along the flange's y axis); the tool point is the grasp centre, between the
     finger pads. Its palm geom is named `tool`, the rest `gripper/...`. Every geom gets the
@@ -148,9 +152,7 @@ def gripper(mount: mujoco.MjsBody, task: TaskModel, world: WorldInstance, arm: s
     grasp = float(np.mean([finger.pos[2] + g.pos[2] for finger, g in pads]))
     pad_names = tuple(GRIPPER_PREFIX + g.name for _, g in pads)
     opening = float(child.joint(_FINGERS[0]).range[1])
-    frame = mount.add_frame()
-    frame.pos = [0.0, 0.0, FLANGE_Z]
-    base = frame.attach_body(child.body("base"), GRIPPER_PREFIX, "")
+    base = flange.attach_body(child.body("base"), GRIPPER_PREFIX, "")
     geoms = []
     for g in base.find_all(mujoco.mjtObj.mjOBJ_GEOM):
         if g.name in pad_names:

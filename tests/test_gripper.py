@@ -15,8 +15,9 @@ from skilang.runtime import contact, plugins
 from skilang.runtime.gripper import Gripper
 from skilang.runtime.mujoco_state import MujocoStateReader
 from skilang.runtime.robot import IIWA14, RobotModel
+from skilang.runtime.scene import flange_frame
 from skilang.runtime.tool_inertia import tool_inertia
-from skilang.runtime.tools import FLANGE_Z, GRIPPER_MAX_FORCE, MountedTool, gripper
+from skilang.runtime.tools import GRIPPER_MAX_FORCE, MountedTool, gripper
 
 #: the iiwa 14's arm as its model file describes it
 ARM = IIWA14.arm
@@ -32,11 +33,11 @@ def arm_with_gripper(
     the scene does (the builder needs no task). With `blocker_width` (m), a box fixture of that
     width along the fingers' closing axis sits between the pads with the arm at ARM.home."""
     spec = mujoco.MjSpec.from_file(str(IIWA14.mjcf))
-    mount = spec.body(IIWA14.mount_body)
-    tool = gripper(mount, None, None, "arm")  # type: ignore[arg-type]
-    tip = mount.add_site()
+    flange = flange_frame(spec, IIWA14)
+    tool = gripper(flange, None, None, "arm")  # type: ignore[arg-type]
+    tip = flange.add_site()
     tip.name = "tool_tip"
-    tip.pos = [0, 0, FLANGE_Z + tool.length]
+    tip.pos = [0, 0, tool.length]
     if blocker_width is not None:
         model = spec.compile()
         data = mujoco.MjData(model)
@@ -203,10 +204,12 @@ def gripper_holding_a_peg() -> tuple[mujoco.MjModel, mujoco.MjData, MountedTool,
     mount.name = "mount"
     mount.pos = [0, 0, 0.5]
     mount.quat = [0, 1, 0, 0]  # the flange's z axis points down
-    tool = gripper(mount, None, None, "arm")  # type: ignore[arg-type]
+    flange = mount.add_frame()
+    flange.pos = ARM.flange_pos  # where the iiwa's flange is on its link 7
+    tool = gripper(flange, None, None, "arm")  # type: ignore[arg-type]
     peg = spec.worldbody.add_body()
     peg.name = "peg"
-    top = 0.5 - FLANGE_Z - tool.length + GRASP_BELOW_TOP
+    top = 0.5 - ARM.flange_pos[2] - tool.length + GRASP_BELOW_TOP
     peg.pos = [0, 0, top - PEG_LENGTH]  # the frame at the tip, z up along the axis
     peg.add_freejoint()
     r, length, m = PEG_RADIUS, PEG_LENGTH, PEG_MASS
