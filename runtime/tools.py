@@ -2,7 +2,8 @@
 
 A task names its tool with `Arm { tool "NAME" }` (default `peg`); the compiler checks the name
 against the entry points (metadata only) and the runtime builds it with the function the entry
-point names. A builder adds the tool to the robot's mount body (link 7 of the iiwa 14): geoms
+point names. A builder adds the tool in a frame at the robot's flange on its mount body (link 7
+of the iiwa 14; the pose is the robot's model file's, `scene.flange_frame`): geoms
 (with the robot's collision classes and contact settings, `runtime.contact.apply(g,
 contact.ROBOT)`, or their own friction), and, for a tool with moving parts, child bodies, joints
 and actuators. It returns a `MountedTool`: the distance (m) from the flange to the tool point
@@ -11,7 +12,8 @@ a gripper, how to drive its fingers.
 
 A tool's bodies are part of the robot: their mass and inertia are in MuJoCo's model, and the
 controller's pinocchio model gets them too (runtime/robot.py, `tool_inertia`). Geoms on the
-mount body itself add no inertia (link 7's explicit `<inertial>` wins over geom masses).
+mount body itself add no inertia (a link's explicit `<inertial>`, as the iiwa's link 7 has,
+wins over geom masses).
 """
 
 from __future__ import annotations

@@ -40,9 +40,9 @@ class Trace:
     reference: np.ndarray  # (n, 3) m: the controller's reference (incl. the search overlay)
     wrench: np.ndarray  # (n, 6) N, Nm: the controller's commanded task-space wrench
     contact: np.ndarray  # (n, 3) N: net contact force of the world on the robot side
-    tau: np.ndarray  # (n, 7) Nm: the commanded joint torques
-    q: np.ndarray  # (n, 7) rad
-    dq: np.ndarray  # (n, 7) rad/s
+    tau: np.ndarray  # (steps, joints) Nm: the commanded joint torques
+    q: np.ndarray  # (steps, joints) rad
+    dq: np.ndarray  # (steps, joints) rad/s
     objects: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (n, 3) m
     #: name -> (n, 4) orientation quaternions (w, x, y, z), world frame
     orientations: dict[str, np.ndarray] = field(default_factory=dict)

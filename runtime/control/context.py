@@ -27,8 +27,8 @@ from skilang.runtime.robot import RobotState
 class ControlContext:
     """Shared, preallocated per-step data (see module docstring for the notation).
 
-    Attributes after `update()`: `state`, `dt` (s, the control period), `tau_prev` (7,) Nm or
-    None (the previous command), `h` (7,) Nm = bias + joint-damping compensation (so the
+    Attributes after `update()`: `state`, `dt` (s, the control period), `tau_prev` (n,) Nm or
+    None (the previous command), `h` (n,) Nm = bias + joint-damping compensation (so the
     commanded torque is tau = M ddq + h), `chol` (L), `chol_inv` (L^-1), `b_mat` (B), `q_mat`
     (Q), `g_mat` (G), `task_inertia` (G G^T = J^T Lambda J, 7x7); `r_mat` (R) on demand.
     """

@@ -1,12 +1,12 @@
 """The QP every step solves: data container shared by tasks (cost) and limits (rows).
 
-Decision variable: x = ddq, the 7 joint accelerations (rad/s^2). The QP is
+Decision variable: x = ddq, the n joint accelerations (rad/s^2; the iiwa: 7). The QP is
 
     minimise    1/2 x^T P x + q^T x
     subject to  torque_lower <= M x <= torque_upper     (Nm; rows in "torque space")
                 accel_lower  <=   x <= accel_upper      (rad/s^2; rows in "acceleration space")
 
-so A = [M; I] (14 x 7) with a fixed sparsity pattern, l = [torque_lower; accel_lower] and
+so A = [M; I] (2n x n) with a fixed sparsity pattern, l = [torque_lower; accel_lower] and
 u = [torque_upper; accel_upper] (`lower`, `upper`: the 14 rows; the four block names are views
 into them). Every limit bounds one of these two linear maps of x, and limits on the same map
 are intersected row by row instead of stacking duplicate rows: duplicate rows that are active

@@ -3,7 +3,7 @@
 `solve_qp` is the one entry point. With x* = -P^-1 q the unconstrained optimum:
 
 1. Fast path: if x* satisfies every row, it is the QP's solution (P is positive definite, so
-   the QP is strictly convex with a unique minimiser; x* minimises the cost over all of R^7,
+   the QP is strictly convex with a unique minimiser; x* minimises the cost over all of R^n,
    hence over the feasible set that contains it). No solver is called.
 2. Otherwise the backend solves the QP with every limit.
 3. If that fails (an empty row intersection, or the solver reports infeasibility or stops at
@@ -98,7 +98,7 @@ class OsqpBackend:
         # pattern): the identity plus 1e-3 off the diagonal, positive definite.
         p_init = np.full((n, n), 1e-3) + np.eye(n)
         p0 = sparse.csc_matrix((p_init.ravel()[self._p_flat], np.array(p_rows), p_ptr), (n, n))
-        # A = [M; I]: column j holds M[:, j] (rows 0..6) then 1 at row 7 + j.
+        # A = [M; I]: column j holds M[:, j] (rows 0..n-1) then 1 at row n + j.
         a_rows = [r for j in range(n) for r in [*range(n), n + j]]
         a_ptr = np.arange(0, (n + 1) * (n + 1), n + 1)
         a0 = sparse.csc_matrix(
@@ -200,7 +200,7 @@ class CvxpyBackend:
 class QPResult:
     """Outcome of `solve_qp`.
 
-    `x`: ddq (7,) rad/s^2. `path`: "fast" (closed form), "qp" (backend, all limits), "relaxed"
+    `x`: ddq (n,) rad/s^2. `path`: "fast" (closed form), "qp" (backend, all limits), "relaxed"
     (backend, after dropping limits), or "fallback" (every backend call failed: x* clipped into
     the acceleration rows; the torque rows are then enforced only by the caller clipping the
     torque). `dropped`: names of the limits dropped.
