@@ -40,6 +40,8 @@ class Arm:
     velocity_limits: np.ndarray  # rad/s
     torque_limits: np.ndarray  # Nm, symmetric
     home: np.ndarray  # rad
+    damping: np.ndarray  # Nm s/rad: the joints' viscous damping (MuJoCo's qfrc_passive)
+    friction: np.ndarray  # Nm: the joints' dry friction (MuJoCo's frictionloss)
     #: the flange site's position and orientation (quaternion w, x, y, z) in the mount body
     flange_pos: np.ndarray
     flange_quat: np.ndarray
@@ -116,6 +118,8 @@ def read_arm(mjcf: Path, flange_site: str, mount_body: str) -> Arm:
         velocity_limits=velocity,
         torque_limits=model.actuator_ctrlrange[:n, 1] * model.actuator_gear[:n, 0],
         home=home,
+        damping=np.array(model.dof_damping[:n], dtype=float),
+        friction=np.array(model.dof_frictionloss[:n], dtype=float),
         flange_pos=np.array(model.site_pos[site.id], dtype=float),
         flange_quat=np.array(model.site_quat[site.id], dtype=float),
     )

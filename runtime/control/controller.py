@@ -48,8 +48,9 @@ class ControllerConfig:
     - `torque_limits` (Nm), `velocity_limits` (rad/s), `position_lower/upper` (rad): None for
       the robot's own (its `Arm`, read from its model file); tighter ones may be given.
     - `torque_rate` (Nm/s): |tau_k - tau_{k-1}| <= torque_rate * dt.
-    - `joint_damping` (Nm s/rad): viscous joint damping the controller compensates (MuJoCo's
-      qfrc_passive = -0.1 dq for iiwa14.xml); 0 to leave it uncompensated.
+    - `joint_damping` (Nm s/rad): viscous joint damping the controller compensates; None for
+      the robot's own (`Arm.damping`, its model's: 0.1 on every iiwa joint); 0 to leave it
+      uncompensated.
     - `posture_weight`: w of the nullspace posture term; `regularization`: eps of eps ||ddq||^2.
     - `velocity_scale`: |dq| <= scale * v_max; `jerk_fraction`: share of the torque rate the
       velocity rows assume for ramping a joint's acceleration down (see
@@ -67,7 +68,7 @@ class ControllerConfig:
     position_lower: npt.ArrayLike | None = None
     position_upper: npt.ArrayLike | None = None
     torque_rate: npt.ArrayLike = DEFAULT_TORQUE_RATE
-    joint_damping: npt.ArrayLike = 0.1
+    joint_damping: npt.ArrayLike | None = None
     posture_weight: float = 1e-2
     regularization: float = 1e-8
     velocity_scale: float = 0.95
@@ -137,7 +138,7 @@ class CartesianImpedanceController:
 
         self.torque_limits = mine(cfg.torque_limits, arm.torque_limits)
         velocity_limits = mine(cfg.velocity_limits, arm.velocity_limits)
-        self.context = ControlContext(_arr(cfg.joint_damping, n))
+        self.context = ControlContext(mine(cfg.joint_damping, arm.damping))
         self.qp = QPProblem(n)
         self.cartesian = CartesianImpedanceTask()
         self.posture = PostureTask(n, cfg.posture_weight)

@@ -9,10 +9,15 @@
   motors with the FR3's joint torque limits (87 Nm, 12 Nm on joints 5-7) instead of position
   actuators, so the controller commands joint torques; the physics options and contact settings
   of skilang's iiwa14.xml (the scene takes them from the robot's file); a `flange` site at the
-  flange (link 8 of the URDF: 107 mm along link 7's z axis); the <custom> numerics skilang reads
-  (MJCF has no element for either): `velocity_limits` (rad/s, Franka's datasheet as in the
-  URDF: 2.62 rad/s on joints 1-4, 5.26, 4.18, 5.26 on 5-7) and `home` (rad: franky-sim's start,
-  the flange pointing down). Joint ranges, inertias, armature, damping and friction loss are
+  flange (link 8 of the URDF: 107 mm along link 7's z axis), turned half a turn about that axis
+  so that the flange frame is skilang's convention (the iiwa's: pointing down, its x axis
+  backwards, -x of the world) with joint 7 at the middle of its range rather than beyond it;
+  the <custom> numerics skilang reads (MJCF has no element for either): `velocity_limits`
+  (rad/s, Franka's datasheet as in the URDF: 2.62 rad/s on joints 1-4, 5.26, 4.18, 5.26 on 5-7)
+  and `home` (rad: franky-sim's start with joint 7 at 0, the flange pointing down). No dry friction (Menagerie's frictionloss, 0.25-1.14 Nm, left
+  out): the FR3 compensates its joints' friction itself, and its torque interface takes "joint-
+  level torque commands without gravity and friction" (libfranka's franka::Torques), which is
+  the interface skilang's controller drives. Joint ranges, inertias, armature and damping are
   Menagerie's.
 -->
 <mujoco model="fr3">
@@ -23,7 +28,7 @@
 
   <default>
     <default class="fr3">
-      <joint axis="0 0 1" damping="0.21" armature="0.195" frictionloss="1.137"/>
+      <joint axis="0 0 1" damping="0.21" armature="0.195"/>
       <geom type="mesh" contype="2" conaffinity="1" group="1" rgba="0.92 0.92 0.93 1"
             condim="4" friction="0.5 0.005 0.0001" solref="0.004 1" solimp="0.95 0.99 0.001"
             mass="0" density="0"/>
@@ -77,22 +82,22 @@
                   <inertial pos="-0.00160396 0.0292536 -0.0972966"
                             quat="0.919031 0.125604 0.0751531 -0.366003" mass="2.32712"
                             diaginertia="0.0579335 0.0449144 0.0130634"/>
-                  <joint name="joint5" class="wrist" range="-2.8065 2.8065" frictionloss="0.763"/>
+                  <joint name="joint5" class="wrist" range="-2.8065 2.8065"/>
                   <geom name="link5_col" mesh="link5"/>
                   <body name="link6" quat="1 1 0 0">
                     <inertial pos="0.0597131 -0.0410295 -0.0101693"
                               quat="0.621301 0.552665 0.510011 0.220081" mass="1.81704"
                               diaginertia="0.0175039 0.0161123 0.00193529"/>
-                    <joint name="joint6" class="wrist" range="0.5445 4.5169" frictionloss="0.44"/>
+                    <joint name="joint6" class="wrist" range="0.5445 4.5169"/>
                     <geom name="link6_col" mesh="link6"/>
                     <body name="link7" pos="0.088 0 0" quat="1 1 0 0">
                       <inertial pos="0.00452258 0.00862619 -0.0161633"
                                 quat="0.727579 0.0978688 -0.24906 0.63168" mass="0.627143"
                                 diaginertia="0.000223836 0.000223642 5.64132e-07"/>
                       <joint name="joint7" class="wrist" range="-3.0159 3.0159"
-                             frictionloss="0.248"/>
+                            />
                       <geom name="link7_col" mesh="link7"/>
-                      <site name="flange" pos="0 0 0.107" size="0.01" rgba="1 0 0 1"/>
+                      <site name="flange" pos="0 0 0.107" quat="0 0 0 1" size="0.01" rgba="1 0 0 1"/>
                     </body>
                   </body>
                 </body>
@@ -110,7 +115,7 @@
 
   <custom>
     <numeric name="velocity_limits" data="2.62 2.62 2.62 2.62 5.26 4.18 5.26"/>
-    <numeric name="home" data="0 0 0 -1.57 0 1.57 0.785"/>
+    <numeric name="home" data="0 0 0 -1.57 0 1.57 0"/>
   </custom>
 
   <actuator>
