@@ -149,6 +149,9 @@ class RobotDescription:
 #: with the compiler's data: `skilang.shapes.IIWA14_VOLUMES` (entry point `iiwa14` of
 #: `skilang.robot_volumes`).
 IIWA14 = RobotDescription("iiwa14", IIWA14_XML, "flange", "link7")
+#: The Franka Research 3 arm (runtime/assets/fr3/fr3.xml, from franky-sim's Menagerie model:
+#: NOTICE there); entry point `fr3`. Its gripper is a tool, built on the flange.
+FR3 = RobotDescription("fr3", ASSETS / "fr3" / "fr3.xml", "flange", "link7")
 
 
 @dataclass

@@ -16,7 +16,7 @@ from skilang.compiler import compile_file
 from skilang.plugins import ROBOT_PLUGINS
 from skilang.runtime.control_adapter import make_controller
 from skilang.runtime.episode import controller_model, run_episode
-from skilang.runtime.robot import IIWA14, RobotDescription, RobotModelError, read_arm
+from skilang.runtime.robot import IIWA14, RobotDescription, RobotModel, RobotModelError, read_arm
 from skilang.runtime.scene import build_scene
 from skilang.runtime.world import sample_world
 
@@ -146,3 +146,36 @@ def test_no_constant_of_one_robot_is_left_in_the_runtime() -> None:
         cwd=ROOT, capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert found.stdout == "", found.stdout
+
+
+def test_the_fr3_is_its_model_file() -> None:
+    """The Franka Research 3 (runtime/assets/fr3, from franky-sim's Menagerie model): its
+    torque limits, the datasheet's velocity limits, and the flange pointing down at home in
+    skilang's flange convention (the iiwa's: x backwards), joint 7 at the middle of its range."""
+    from skilang.runtime import plugins
+    from skilang.runtime.robot import FR3
+
+    assert plugins.robot("fr3") is FR3
+    arm = FR3.arm
+    assert arm.n == 7 and arm.torque_limits == pytest.approx([87] * 4 + [12] * 3)
+    assert arm.velocity_limits == pytest.approx([2.62] * 4 + [5.26, 4.18, 5.26])
+    assert arm.friction == pytest.approx(np.zeros(7))  # compensated by the robot itself
+    state = RobotModel(FR3).state(arm.home, np.zeros(7))
+    assert state.rotation == pytest.approx(np.diag([-1.0, 1.0, -1.0]), abs=1e-3)
+    assert arm.home[6] == pytest.approx(0.5 * (arm.position_lower[6] + arm.position_upper[6]))
+
+
+def test_the_fr3_inserts_the_peg_from_its_home(tmp_path: Path) -> None:
+    """tasks/peg_in_hole.sk with `Robot { model "fr3" }`, every start the FR3's home: the
+    hand-picked spiral inserts in each of 3 randomised worlds."""
+    text = (ROOT / "tasks" / "peg_in_hole.sk").read_text().replace('"iiwa14"', '"fr3"')
+    text = re.sub(r"joints \([^)]*\) rad", "joints (0, 0, 0, -1.57, 0, 1.57, 0) rad", text)
+    task = tmp_path / "peg_fr3.sk"
+    task.write_text(text)
+    compiled = compile_file(str(task))
+    assert compiled.task is not None and compiled.tree is not None
+    for index in range(3):
+        world = sample_world(compiled.task, 0, index, "known")
+        result = run_episode(compiled.task, compiled.tree, world, make_controller, SEARCH, 18.0)
+        assert result.success, result.message
+        assert result.peaks.max_N < 150.0

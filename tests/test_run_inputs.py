@@ -467,13 +467,15 @@ def test_the_runtime_s_tools_and_robots_are_exactly_the_entry_points() -> None:
     robots = {
         getattr(robot, n).name: getattr(robot, n) for n in _defined(robot, robot.RobotDescription)
     }
-    assert set(robots) == set(plugins.names(plugins.ROBOTS_GROUP)) == {plugins.DEFAULT_ROBOT}
+    assert set(robots) == set(plugins.names(plugins.ROBOTS_GROUP)) == {"fr3", "iiwa14"}
+    assert plugins.DEFAULT_ROBOT == "iiwa14"
     for name, description in robots.items():
         assert plugins.robot(name) is description
         model = mujoco.MjModel.from_xml_path(str(description.mjcf))
         assert model.body(description.mount_body).id > 0
         assert model.site(description.flange_site).id >= 0
         assert int(np.sum(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)) >= description.arm.n
+        assert model.nu >= description.arm.n  # a motor per arm joint
 
 
 def test_an_unknown_tool_or_robot_is_a_world_error_naming_the_installed_ones() -> None:
@@ -485,7 +487,7 @@ def test_an_unknown_tool_or_robot_is_a_world_error_naming_the_installed_ones() -
         build_scene(task, world)
     world = nominal_world(task)
     world.obj("iiwa").props["model"] = "/etc/passwd"
-    with pytest.raises(WorldError, match=r"no robot named '/etc/passwd'.*iiwa14"):
+    with pytest.raises(WorldError, match=r"no robot named '/etc/passwd'.*fr3, iiwa14"):
         build_scene(task, world)
 
 
