@@ -98,7 +98,8 @@ STATIONARY = 1e-20
 @dataclass(frozen=True)
 class SerialChain:
     """A robot arm as a chain of revolute joints from its base (the world frame) to its flange
-    (`flange`, m, in the last link's frame). `margin` (rad): how far inside each joint's range
+    (`flange`, m, in the last link's frame; turned by `flange_rotation`, a unit quaternion w,
+    x, y, z, from it: the flange frame tools are built in). `margin` (rad): how far inside each joint's range
     the arm's controller keeps it, the range the solver allows. `seeds`: joint
     configurations (rad) to start from when a task gives none.
 
@@ -113,6 +114,7 @@ class SerialChain:
     flange: Vec
     margin: float
     seeds: tuple[tuple[float, ...], ...]
+    flange_rotation: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
 
     def __call__(
         self,
@@ -201,16 +203,18 @@ class _Frames:
     origins: npt.NDArray[np.float64]
     rotations: npt.NDArray[np.float64]
     tip: npt.NDArray[np.float64]
+    flange: npt.NDArray[np.float64]  # the flange frame's rotation in the last link's (3, 3)
 
     @classmethod
     def of(cls, chain: SerialChain, tool_offset: float) -> _Frames:
         import numpy as np
 
-        fx, fy, fz = chain.flange
+        flange = np.array(_quat_matrix(*chain.flange_rotation), dtype=float)
         return cls(
             np.array([j.origin for j in chain.joints], dtype=float),
             np.array([_quat_matrix(*j.rotation) for j in chain.joints], dtype=float),
-            np.array([fx, fy, fz + tool_offset], dtype=float),
+            np.asarray(chain.flange, dtype=float) + flange @ np.array([0.0, 0.0, tool_offset]),
+            flange,
         )
 
 
@@ -252,7 +256,7 @@ def _kinematics(
         c, s = cos[:, i, None], sin[:, i, None]
         r[:, :, 0] = c * x + s * y  # r @ Rz(q_i)
         r[:, :, 1] = c * y - s * x
-    return p + r @ frames.tip, r, axes, origins
+    return p + r @ frames.tip, r @ frames.flange, axes, origins
 
 
 def _rotation_error(
@@ -399,6 +403,9 @@ def reach_problem(name: str, obj: object) -> str | None:
             return f"joint '{j.name}' has no range left inside its margin"
     if len(obj.flange) != 3 or not all(_finite(v) for v in (*obj.flange, obj.margin)):
         return "its flange or margin is not finite"
+    turn = obj.flange_rotation
+    if len(turn) != 4 or not all(_finite(v) for v in turn) or not any(turn):
+        return "its flange rotation is not a quaternion of finite numbers"
     if not obj.seeds or any(len(s) != len(obj.joints) for s in obj.seeds):
         return f"its seeds are not configurations of {len(obj.joints)} joints"
     return None
@@ -445,6 +452,26 @@ IIWA14_REACH = SerialChain(
     flange=(0.0, 0.0, 0.045),
     margin=0.05,
     seeds=((0.0, 0.785398, 0.0, -1.5708, 0.0, 0.785398, 0.0),),
+)
+
+#: `fr3` (runtime/assets/fr3/fr3.xml, the robot `skilang.runtime.robot.FR3`): the Franka
+#: Research 3, its flange (link 8) 107 mm along link 7's z axis and turned half a turn about it
+#: (skilang's flange convention, joint 7 mid-range when the tool points down).
+FR3_REACH = SerialChain(
+    name="fr3",
+    joints=(
+        Joint("joint1", (0.0, 0.0, 0.333), _IDENTITY_Q, -2.7437, 2.7437),
+        Joint("joint2", (0.0, 0.0, 0.0), (1.0, -1.0, 0.0, 0.0), -1.7837, 1.7837),
+        Joint("joint3", (0.0, -0.316, 0.0), _X_QUARTER, -2.9007, 2.9007),
+        Joint("joint4", (0.0825, 0.0, 0.0), _X_QUARTER, -3.0421, -0.1518),
+        Joint("joint5", (-0.0825, 0.384, 0.0), (1.0, -1.0, 0.0, 0.0), -2.8065, 2.8065),
+        Joint("joint6", (0.0, 0.0, 0.0), _X_QUARTER, 0.5445, 4.5169),
+        Joint("joint7", (0.088, 0.0, 0.0), _X_QUARTER, -3.0159, 3.0159),
+    ),
+    flange=(0.0, 0.0, 0.107),
+    margin=0.05,
+    seeds=((0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.0),),
+    flange_rotation=(0.0, 0.0, 0.0, 1.0),
 )
 
 #: `peg` (runtime/tools.py): the held peg on the flange, its tip the tool point (a bare flange

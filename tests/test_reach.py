@@ -218,14 +218,15 @@ def test_reach_is_fast_and_gives_one_answer_per_target() -> None:
 # ---- the declared data is the runtime's ---------------------------------------------------------
 
 
-def test_the_iiwa_chain_is_its_mjcf_and_its_controller_s() -> None:
+@pytest.mark.parametrize("name", ["iiwa14", "fr3"])
+def test_a_robot_s_chain_is_its_mjcf_and_its_controller_s(name: str) -> None:
     from skilang.runtime import plugins
     from skilang.runtime.control.controller import ControllerConfig
 
-    assert set(ROBOT_REACH_PLUGINS.names()) <= set(ROBOT_PLUGINS.names())
-    chain = ROBOT_REACH_PLUGINS.load("iiwa14")
+    assert set(ROBOT_REACH_PLUGINS.names()) == set(ROBOT_PLUGINS.names()) == {"fr3", "iiwa14"}
+    chain = ROBOT_REACH_PLUGINS.load(name)
     assert isinstance(chain, SerialChain)
-    robot = plugins.robot("iiwa14")
+    robot = plugins.robot(name)
     model = mujoco.MjModel.from_xml_path(str(robot.mjcf))
     data = mujoco.MjData(model)
     flange = model.site(robot.flange_site).id
@@ -238,7 +239,7 @@ def test_the_iiwa_chain_is_its_mjcf_and_its_controller_s() -> None:
     assert chain.seeds[0] == pytest.approx(tuple(arm.home))
     rng = np.random.default_rng(7)
     for _ in range(20):
-        q = rng.uniform(-2.5, 2.5, arm.n)
+        q = rng.uniform(arm.position_lower, arm.position_upper)
         data.qpos[: arm.n] = q
         mujoco.mj_kinematics(model, data)
         p, r = chain.tool_pose(q, 0.07)
