@@ -180,11 +180,9 @@ def test_a_raced_run_counts_its_episodes(browser: Any, url: str) -> None:
     wait_for(browser, "document.querySelector('#run-state')?.textContent === 'done'", 240)
     stats = wait_for(browser, "document.querySelector('#recorded')?.parentElement.textContent")
     assert stats == "3 / 3episodes", stats
-    item = wait_for(
-        browser,
-        f"document.querySelector('#run-list [data-run=\"{path}\"] small')?.textContent",
-    )
-    assert item == "3/3 episodes", item
+    # the sidebar's list is refreshed on its own schedule: wait for the finished count
+    counted = f"document.querySelector('#run-list [data-run=\"{path}\"] small')?.textContent"
+    assert wait_for(browser, f"{counted} === '3/3 episodes' && {counted}", 60) == "3/3 episodes"
     label = browser.find_element("css selector", "#run-controls label").text
     assert "evaluations' worth" in label
     assert browser.find_element("id", "resume-evaluations").get_attribute("value") == "3"
