@@ -85,6 +85,7 @@ class SimulationBackend:
         self.control_dt = control_dt
         self.time = 0.0
         self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
+        self.n = robot.arm.n  # the arm's joints: the scene's first dofs and actuators
         if dynamics == "mujoco":
             self._read_state = MujocoStateReader(
                 self.model, self.data, scene.tool_site, robot.arm.n
@@ -97,7 +98,6 @@ class SimulationBackend:
         self.command = Command(
             reference=self.state.position.copy(), rotation=self.state.rotation.copy()
         )
-        self.n = robot.arm.n  # the arm's joints: the scene's first dofs and actuators
         self.tau = np.zeros(self.n)
         #: What the robot believes: the world model without the randomisation's noise.
         self.belief = nominal_world(task, world)

@@ -199,7 +199,8 @@ def test_keystroke_benchmark_times_the_diagnostics_of_each_version(
     argv = ["--keys", "3", "--warmup", "1", "--client", client, "--json", str(out)]
     assert lsp_bench.main(argv) == 0
     figures = json.loads(out.read_text())
-    assert figures["task"] == "tasks/peg_in_hole.sk"  # the largest example task
+    # the largest example task
+    assert figures["task"] == lsp_bench.largest_task().relative_to(lsp_bench.ROOT).as_posix()
     # every keystroke was answered by the diagnostics of exactly its version
     assert figures["versioned"] is True
     assert figures["latency"]["n"] == 3 and figures["check_file"]["n"] == 3
