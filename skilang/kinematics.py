@@ -99,9 +99,9 @@ STATIONARY = 1e-20
 class SerialChain:
     """A robot arm as a chain of revolute joints from its base (the world frame) to its flange
     (`flange`, m, in the last link's frame; turned by `flange_rotation`, a unit quaternion w,
-    x, y, z, from it: the flange frame tools are built in). `margin` (rad): how far inside each joint's range
-    the arm's controller keeps it, the range the solver allows. `seeds`: joint
-    configurations (rad) to start from when a task gives none.
+    x, y, z, from it: the flange frame tools are built in). `margin` (rad): how far inside
+    each joint's range the arm's controller keeps it, the range the solver allows. `seeds`:
+    joint configurations (rad) to start from when a task gives none.
 
     Called, it is a `Reach`: damped least squares (Levenberg-Marquardt) on the tool point's
     position error and its orientation error (the rotation vector from the tool's rotation to
