@@ -182,13 +182,12 @@ class RobotModel:
 
     def __init__(
         self,
-        robot: RobotDescription = IIWA14,
+        robot: RobotDescription,
         tool_offset: float = 0.0,
         tool_inertia: pin.Inertia | None = None,
     ) -> None:
         self.description = robot
         self.arm = robot.arm
-        self.xml = robot.mjcf
         self.model = pin.buildModelFromMJCF(str(robot.mjcf))
         if self.model.nq != self.arm.n or self.model.nv != self.arm.n:
             raise RobotModelError(

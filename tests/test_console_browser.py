@@ -128,18 +128,13 @@ def test_a_task_shows_its_plan_tree_scenario_and_diagnostics(
     shot(browser, shots, "diagnostics")
 
 
-@pytest.fixture(scope="module")
-def learned(browser: Any, url: str, shots: Path) -> str:
-    """A tiny learning run started from the task page's form; returns its path."""
-    browser.get(url + "#/task/tasks/peg.sk")
+def learn_from_the_form(browser: Any, url: str, task: str, fields: dict[str, str]) -> str:
+    """Starts random search on `task` from its page's learn form, with `fields` typed in;
+    returns the run's path once the page shows it."""
+    browser.get(url + f"#/task/{task}")
     wait_for(browser, "document.querySelector('#learn-form')")
     browser.execute_script("window.__sameDocument = true;")
-    for name, value in {
-        "evaluations": "6",
-        "worlds": "1",
-        "episode": "1.5",
-        "workers": "1",
-    }.items():
+    for name, value in fields.items():
         field = browser.find_element("css selector", f"#learn-form [name={name}]")
         field.clear()
         field.send_keys(value)
@@ -149,6 +144,13 @@ def learned(browser: Any, url: str, shots: Path) -> str:
     browser.find_element("id", "learn-start").click()
     path = wait_for(browser, "location.hash.startsWith('#/run/') && location.hash.slice(6)", 90)
     return str(path)
+
+
+@pytest.fixture(scope="module")
+def learned(browser: Any, url: str, shots: Path) -> str:
+    """A tiny learning run started from the task page's form; returns its path."""
+    fields = {"evaluations": "6", "worlds": "1", "episode": "1.5", "workers": "1"}
+    return learn_from_the_form(browser, url, "tasks/peg.sk", fields)
 
 
 def test_learning_progress_updates_without_a_reload(
@@ -166,17 +168,8 @@ def test_a_raced_run_counts_its_episodes(browser: Any, url: str) -> None:
     """A run with a success requirement is raced by default: its budget (3 evaluations' worth
     of 1 world) is counted in episodes in the progress view and the sidebar, and the resume
     field takes evaluations' worth, as `--evaluations` does."""
-    browser.get(url + "#/task/tasks/raced.sk")
-    wait_for(browser, "document.querySelector('#learn-form')")
-    for name, value in {"evaluations": "3", "worlds": "1", "episode": "1", "workers": "1"}.items():
-        field = browser.find_element("css selector", f"#learn-form [name={name}]")
-        field.clear()
-        field.send_keys(value)
-    browser.find_element(
-        "css selector", "#learn-form [name=optimizer] option[value=random]"
-    ).click()
-    browser.find_element("id", "learn-start").click()
-    path = wait_for(browser, "location.hash.startsWith('#/run/') && location.hash.slice(6)", 90)
+    fields = {"evaluations": "3", "worlds": "1", "episode": "1", "workers": "1"}
+    path = learn_from_the_form(browser, url, "tasks/raced.sk", fields)
     wait_for(browser, "document.querySelector('#run-state')?.textContent === 'done'", 240)
     stats = wait_for(browser, "document.querySelector('#recorded')?.parentElement.textContent")
     assert stats == "3 / 3episodes", stats

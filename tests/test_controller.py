@@ -41,7 +41,7 @@ RATE = 1000.0  # Nm/s
 
 @pytest.fixture(scope="module")
 def robot() -> RobotModel:
-    return RobotModel()
+    return RobotModel(IIWA14)
 
 
 @pytest.fixture(scope="module")

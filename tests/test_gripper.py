@@ -155,8 +155,8 @@ def test_pinocchio_with_the_lumped_gripper_equals_mujoco() -> None:
         mujoco.mj_forward(model, data)
         inertia = tool_inertia(model, data, IIWA14.mount_body)
         assert inertia.mass == pytest.approx(0.7)
-        robot = RobotModel(tool_offset=tool.length, tool_inertia=inertia)
-        bare = RobotModel(tool_offset=tool.length)
+        robot = RobotModel(IIWA14, tool_offset=tool.length, tool_inertia=inertia)
+        bare = RobotModel(IIWA14, tool_offset=tool.length)
         for _ in range(30):
             q = rng.uniform(-0.95, 0.95, ARM.n) * ARM.position_upper
             dq = rng.uniform(-1, 1, ARM.n) * ARM.velocity_limits
@@ -189,8 +189,8 @@ def test_lumped_inertia_is_zero_without_tool_bodies() -> None:
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     assert tool_inertia(model, data, IIWA14.mount_body).mass == 0.0
-    zero = RobotModel(tool_inertia=pin.Inertia.Zero()).state(ARM.home, np.zeros(ARM.n))
-    plain = RobotModel().state(ARM.home, np.zeros(ARM.n))
+    zero = RobotModel(IIWA14, tool_inertia=pin.Inertia.Zero()).state(ARM.home, np.zeros(ARM.n))
+    plain = RobotModel(IIWA14).state(ARM.home, np.zeros(ARM.n))
     assert np.array_equal(zero.mass, plain.mass) and np.array_equal(zero.bias, plain.bias)
 
 

@@ -45,7 +45,7 @@ def test_pinocchio_dynamics_equal_mujoco() -> None:
     """M, the flange Jacobian and the bias forces agree to 1e-8 on 200 random states."""
     model = mujoco.MjModel.from_xml_path(str(IIWA14.mjcf))
     data = mujoco.MjData(model)
-    robot = RobotModel()
+    robot = RobotModel(IIWA14)
     site = model.site("flange").id
     full = np.zeros((ARM.n, ARM.n))
     jacp, jacr = np.zeros((3, ARM.n)), np.zeros((3, ARM.n))
@@ -85,7 +85,7 @@ def test_state_read_from_mujoco_equals_pinocchio(task: str) -> None:
         for name in ("q", "dq", "position", "rotation", "jac", "mass", "bias", "djac_dq"):
             assert np.abs(getattr(got, name) - getattr(want, name)).max() <= TOL, name
     if scene.gripper is not None:  # leaving the gripper out of pinocchio's model is wrong
-        bare = RobotModel(tool_offset=scene.tool_offset).state(ARM.home, np.zeros(ARM.n))
+        bare = RobotModel(IIWA14, tool_offset=scene.tool_offset).state(ARM.home, np.zeros(ARM.n))
         data.qpos[: ARM.n], data.qvel[:] = ARM.home, 0.0
         mujoco.mj_step1(model, data)
         assert np.abs(reader.read().bias - bare.bias).max() > 1.0  # Nm of gravity

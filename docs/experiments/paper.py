@@ -319,7 +319,9 @@ def plot(
     plt.close(fig)
 
 
-def markdown(results: dict[str, Any]) -> str:
+def success_table(results: dict[str, Any]) -> list[str]:
+    """The success table's Markdown rows: per set, median [IQR] from the known and the unknown
+    starts, and the number of sets."""
     lines = [
         f"| {results['task']} | known: median [IQR] | unknown: median [IQR] | n |",
         "|---|---|---|---|",
@@ -330,6 +332,11 @@ def markdown(results: dict[str, Any]) -> str:
             f"| {method} | {k['median'] * 100:.0f} % [{k['q1'] * 100:.0f}-{k['q3'] * 100:.0f}] "
             f"| {u['median'] * 100:.0f} % [{u['q1'] * 100:.0f}-{u['q3'] * 100:.0f}] | {k['n']} |"
         )
+    return lines
+
+
+def markdown(results: dict[str, Any]) -> str:
+    lines = success_table(results)
     lines.append("")
     lines.append(
         f"Front sizes: {results['front_sizes']} (average {results['average_front_size']:.1f})"

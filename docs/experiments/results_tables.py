@@ -19,28 +19,14 @@ import statistics
 from pathlib import Path
 from typing import Any
 
+from paper import success_table  # beside this script: the experiment's own table
+
 from skilang.compiler import compile_file
 from skilang.units import display_unit, shown_value
 
 
 def _percent(rate: float) -> str:
     return f"{100 * rate:.0f}"
-
-
-def _iqr(summary: dict[str, Any]) -> str:
-    """A set's success, median [interquartile range], in %."""
-    return f"{_percent(summary['median'])} % [{_percent(summary['q1'])}-{_percent(summary['q3'])}]"
-
-
-def _success_table(results: dict[str, Any]) -> list[str]:
-    rows = [
-        f"| {results['task']} | known starts | unknown starts | n |",
-        "|---|---|---|---|",
-    ]
-    for label, entry in results["success"].items():
-        known, unknown = entry["known"], entry["unknown"]
-        rows.append(f"| {label} | {_iqr(known)} | {_iqr(unknown)} | {known['n']} |")
-    return rows
 
 
 def _run_rows(folder: Path, results: dict[str, Any]) -> list[str]:
@@ -107,7 +93,7 @@ def main() -> int:
     task_file = Path(__file__).resolve().parents[2] / "tasks" / f"{results['task']}.sk"
     sizes = results["front_sizes"]
     lines = [
-        *_success_table(results),
+        *success_table(results),
         "",
         f"Front sizes {', '.join(map(str, sizes))}: {statistics.mean(sizes):.1f} on average.",
         "",
